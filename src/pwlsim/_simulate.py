@@ -367,7 +367,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     nbuf = int(st.buffer)
     sig_names = list(probes) + [f"bus:{b}" for b in bus_names if b != "_unused"]
     nsig = 1 + len(probes) + len(bus)
-    rec = np.zeros((nbuf, nsig + len(ch)))
+    n_rows = nbuf
+    if not st.record_substeps:
+        # a short run needs fewer rows than the buffer: do not allocate (and zero) them
+        n_rows = int(st.t_end / (st.dt * st.decimation)) + 16
+        if not keep or out is not None or n_rows * (nsig + len(ch)) > 2**25:
+            n_rows = min(nbuf, n_rows)
+    rec = np.empty((n_rows, nsig + len(ch)))
     nev = max(nbuf, 2 * nd + 16)  # the kernel needs room for one instant's events (nd)
     ev = np.zeros((nev, K.N_EVCOL))
     ev_mask = np.zeros(nev, np.int64)
@@ -441,9 +447,11 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                     writer.append_samples(rec[:r_n, 0], rec[:r_n, 1:1 + len(sig_names)], rec[:r_n, nsig:])
                     writer.append_events(ev[:e_n], ev_mask[:e_n])
                 if keep:
-                    chunks_rec.append(rec[:r_n].copy())
-                    chunks_ev.append(ev[:e_n].copy())
-                    chunks_evm.append(ev_mask[:e_n].copy())
+                    last = status == K.ST_DONE and not chunks_rec
+                    # the only chunk of a run is handed over without a copy
+                    chunks_rec.append(rec[:r_n] if last else rec[:r_n].copy())
+                    chunks_ev.append(ev[:e_n] if last else ev[:e_n].copy())
+                    chunks_evm.append(ev_mask[:e_n] if last else ev_mask[:e_n].copy())
                 ist[K.I_REC_N] = 0
                 ist[K.I_EV_N] = 0
                 if bar is not None:
@@ -479,9 +487,14 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         if bar is not None:
             bar.close()
     if keep:
-        R = np.concatenate(chunks_rec) if chunks_rec else np.zeros((0, rec.shape[1]))
-        E = np.concatenate(chunks_ev) if chunks_ev else np.zeros((0, K.N_EVCOL))
-        EM = np.concatenate(chunks_evm) if chunks_evm else np.zeros(0, np.int64)
+        def _join(chunks, empty):
+            if len(chunks) == 1:
+                return chunks[0]
+            return np.concatenate(chunks) if chunks else empty
+
+        R = _join(chunks_rec, np.zeros((0, rec.shape[1])))
+        E = _join(chunks_ev, np.zeros((0, K.N_EVCOL)))
+        EM = _join(chunks_evm, np.zeros(0, np.int64))
     else:
         R = np.zeros((0, rec.shape[1]))
         E = np.zeros((0, K.N_EVCOL))

@@ -57,18 +57,28 @@ def push_edge(eq_t, eq_g, eq_v, eq_cnt, t, gate, value):
 
 
 @njit(cache=True)
+def _ref_sine(m, w, th0, zs, phase, t):
+    """r_x(t) = m cos(w t + th0 - x 2 pi/3), less the min-max zero sequence if zs.
+
+    Scalars only: a call with array arguments costs numba two atomic reference
+    count operations per array, which dominated the natural-sampling solver.
+    """
+    r = m * np.cos(w * t + th0 - phase * 2.0 * np.pi / 3.0)
+    if zs:
+        # min-max zero-sequence injection (the SVPWM-equivalent carrier-based form):
+        # subtract the mean of the largest and smallest phase references
+        ra = m * np.cos(w * t + th0)
+        rb = m * np.cos(w * t + th0 - 2.0 * np.pi / 3.0)
+        rc = m * np.cos(w * t + th0 + 2.0 * np.pi / 3.0)
+        r -= 0.5 * (max(ra, max(rb, rc)) + min(ra, min(rb, rc)))
+    return r
+
+
+@njit(cache=True)
 def _spwm_ref(par, bus, phase, t):
     if par[13] >= 0:
         return bus[int(par[13 + phase])]
-    r = par[2] * np.cos(2.0 * np.pi * par[3] * t + par[4] - phase * 2.0 * np.pi / 3.0)
-    if par[16] > 0.0:
-        # min-max zero-sequence injection (the SVPWM-equivalent carrier-based form):
-        # subtract the mean of the largest and smallest phase references
-        ra = par[2] * np.cos(2.0 * np.pi * par[3] * t + par[4])
-        rb = par[2] * np.cos(2.0 * np.pi * par[3] * t + par[4] - 2.0 * np.pi / 3.0)
-        rc = par[2] * np.cos(2.0 * np.pi * par[3] * t + par[4] + 2.0 * np.pi / 3.0)
-        r -= 0.5 * (max(ra, max(rb, rc)) + min(ra, min(rb, rc)))
-    return r
+    return _ref_sine(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, phase, t)
 
 
 @njit(cache=True)
@@ -80,32 +90,53 @@ def zero_sequence_minmax(r):
 
 
 @njit(cache=True)
-def _natural_crossing(par, bus, phase, ta, tb, rising):
-    """Instant in [ta, tb] where the reference meets the carrier (bisection+secant).
+def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
+    """Instant in [ta, tb] where the sine reference meets the carrier (Illinois).
 
     Returns -inf when they do not meet (the sign is the same at both ends); any
     finite value is a crossing time, which may be negative (half periods before
     t = 0 when the carrier phase t_c0 is not a multiple of the period).
     """
     half = tb - ta
-
-    def f(t):
-        c = -1.0 + 2.0 * (t - ta) / half if rising else 1.0 - 2.0 * (t - ta) / half
-        return _spwm_ref(par, bus, phase, t) - c
-
-    fa = f(ta)
-    fb = f(tb)
+    sl = 2.0 / half if rising else -2.0 / half
+    c0 = -1.0 if rising else 1.0
+    fa = _ref_sine(m, w, th0, zs, phase, ta) - c0
+    fb = _ref_sine(m, w, th0, zs, phase, tb) + c0
     if fa == 0.0:
         return ta
     if (fa > 0.0) == (fb > 0.0):
         return -np.inf
     lo, hi, flo, fhi = ta, tb, fa, fb
+    tol = 1e-15 * max(1.0, abs(tb))
+    if not zs:
+        # safeguarded Newton on f(t) = m cos(w t + phi) - c0 - sl (t - ta), from the
+        # secant estimate: converges in 2-4 evaluations (Illinois needs ~10)
+        phi = th0 - phase * 2.0 * np.pi / 3.0
+        tn = lo - flo * (hi - lo) / (fhi - flo)
+        for _ in range(30):
+            arg = w * tn + phi
+            fm = m * np.cos(arg) - (c0 + sl * (tn - ta))
+            if fm == 0.0:
+                return tn
+            if (fm > 0.0) == (flo > 0.0):
+                lo, flo = tn, fm
+            else:
+                hi, fhi = tn, fm
+            d = -m * w * np.sin(arg) - sl
+            step = fm / d if d != 0.0 else 0.0
+            t_new = tn - step
+            if d == 0.0 or not (lo < t_new < hi):
+                t_new = 0.5 * (lo + hi)
+                step = tn - t_new
+            tn = t_new
+            if abs(step) < tol or hi - lo < tol:
+                return tn
     for _ in range(100):
         tm = lo - flo * (hi - lo) / (fhi - flo)
         if not (lo < tm < hi):
             tm = 0.5 * (lo + hi)
-        fm = f(tm)
-        if fm == 0.0 or hi - lo < 1e-15 * max(1.0, abs(tb)):
+        fm = _ref_sine(m, w, th0, zs, phase, tm) - (c0 + sl * (tm - ta))
+        if fm == 0.0 or hi - lo < tol:
             return tm
         if (fm > 0.0) == (flo > 0.0):
             lo, flo = tm, fm
@@ -168,7 +199,7 @@ def block_sample(kind, par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
             const = False  # no crossing in this half period: the state is constant
             upper = False
             if mode == SPWM_NATURAL and par[13] < 0:
-                tx = _natural_crossing(par, bus, ph, ta, tb, rising)
+                tx = _natural_crossing(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, ph, ta, tb, rising)
                 if tx == -np.inf:
                     # no crossing: the state over the half period is that at its start
                     r0 = _spwm_ref(par, bus, ph, ta)

@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from ._blocks import block_sample
-from ._propagate import apply_coef, coef, fast_coef, input_wu
+from ._propagate import apply_coef, coef, fast_coef, input_wu, phi1_horner, phi1_real
 
 # ---- status codes
 ST_DONE = 0
@@ -341,8 +341,18 @@ def run_kernel(
                     eth[g] = complex(np.cos(th), np.sin(th))
             eth_ok = True
             nrot = 0
-        _phasors(in_group, in_kind, in_value, in_signal, in_c, bus, eth, U)
+        # input phasors (written out: a helper call with array arguments costs numba
+        # atomic reference counting that its optimiser does not remove here)
         for k in range(m):
+            kind = in_kind[k]
+            if kind == 0:
+                U[k] = 1.0
+            elif kind == 1:
+                U[k] = in_value[k]
+            elif kind == 2 or kind == 4:
+                U[k] = in_c[k] * eth[in_group[k]]
+            else:
+                U[k] = bus[in_signal[k]]
             u0[k] = U[k].real
 
         # ------------------------------------------------ pending consistency iteration
@@ -684,14 +694,97 @@ def run_kernel(
             if not ok:
                 _build_fast(ci, h, c_lam[ci], c_V[ci], c_Vinv[ci], c_W[ci], in_group, omega, E, G, R,
                             f_ok, f_h, f_om, f_Phi, f_Gam)
-            _step_fast3(f_Phi, f_Gam, ci, x, U, xm)
-            _rotate(U, in_group, Rh, Uh, um)
-            _step_fast3(f_Phi, f_Gam, ci, xm, Uh, x1)
+            for i in range(n):
+                a = 0.0
+                for j in range(n):
+                    a += f_Phi[ci, i, j] * x[j]
+                for k in range(m):
+                    gk = f_Gam[ci, i, k]
+                    a += gk.real * U[k].real - gk.imag * U[k].imag
+                xm[i] = a
             for k in range(m):
-                u1[k] = (Uh[k] * Rh[in_group[k]]).real
+                v = U[k] * Rh[in_group[k]]
+                Uh[k] = v
+                um[k] = v.real
+                u1[k] = (v * Rh[in_group[k]]).real
+            for i in range(n):
+                a = 0.0
+                for j in range(n):
+                    a += f_Phi[ci, i, j] * xm[j]
+                for k in range(m):
+                    gk = f_Gam[ci, i, k]
+                    a += gk.real * Uh[k].real - gk.imag * Uh[k].imag
+                x1[i] = a
         else:
-            _substep(c_lam[ci], c_V[ci], c_Vinv[ci], c_W[ci], x, U, in_group, omega, tau, E, G, R, wu, work_c,
-                     Uh, xm, x1, um, u1)
+            # general sub-step of length tau with the half-step coefficients
+            # (_propagate.coef / input_wu / apply_coef, written out as above)
+            th = 0.5 * tau
+            for g in range(ngrp):
+                w = omega[g]
+                R[g] = complex(np.cos(w * th), np.sin(w * th)) if w != 0.0 else 1.0 + 0.0j
+            for i in range(n):
+                li = c_lam[ci, i]
+                real = li.imag == 0.0
+                if real:
+                    er = np.exp(li.real * th)
+                    e = complex(er, 0.0)
+                else:
+                    er = 0.0
+                    e = np.exp(li * th)
+                E[i] = e
+                for g in range(ngrp):
+                    w = omega[g]
+                    if w == 0.0 and real:
+                        zr = -li.real * th
+                        if zr == 0.0:
+                            G[i, g] = th
+                        elif abs(zr) < 0.5:
+                            G[i, g] = th * er * phi1_real(zr)
+                        else:
+                            G[i, g] = (1.0 - er) / (-li.real)
+                        continue
+                    z = (complex(0.0, w) - li) * th
+                    if z.real * z.real + z.imag * z.imag < 0.25:
+                        G[i, g] = th * e * phi1_horner(z)
+                    else:
+                        G[i, g] = (R[g] - e) / (complex(0.0, w) - li)
+            for g in range(ngrp):
+                for i in range(n):
+                    wu[g, i] = 0.0
+            for k in range(m):
+                uk = U[k]
+                v = uk * R[in_group[k]]
+                Uh[k] = v
+                um[k] = v.real
+                u1[k] = (v * R[in_group[k]]).real
+                if uk == 0.0:
+                    continue
+                g = in_group[k]
+                for i in range(n):
+                    wu[g, i] += c_W[ci, i, k] * uk
+            for half in range(2):
+                # half 0: x -> xm; half 1: xm -> x1 with the inputs advanced by R
+                for i in range(n):
+                    a = 0.0j
+                    for j in range(n):
+                        a += c_Vinv[ci, i, j] * (x[j] if half == 0 else xm[j])
+                    a *= E[i]
+                    for g in range(ngrp):
+                        wgi = wu[g, i]
+                        if wgi == 0.0:
+                            continue
+                        a += G[i, g] * (wgi if half == 0 else wgi * R[g])
+                    work_c[i] = a
+                for i in range(n):
+                    a = 0.0
+                    for j in range(n):
+                        v = c_V[ci, i, j]
+                        cj = work_c[j]
+                        a += v.real * cj.real - v.imag * cj.imag
+                    if half == 0:
+                        xm[i] = a
+                    else:
+                        x1[i] = a
         # crossing detection: the devices of this configuration whose checked
         # quantity can change inside a sub-step (c_w), or all devices
         nwd = c_nw[ci] if fast == 1 else nd

@@ -141,6 +141,11 @@ class _ConfigCache:
         self.W = np.zeros((cap, n, m), np.complex128)
         self.C = np.zeros((cap, no, n))
         self.D = np.zeros((cap, no, m))
+        # the output rows in sparse form for the kernel: per row the counts of
+        # nonzero state and input coefficients, their indices and values
+        self.sn = np.zeros((cap, no, 2), np.int64)
+        self.si = np.zeros((cap, no, n + m), np.int64)
+        self.sv = np.zeros((cap, no, n + m))
         self.P = np.zeros((cap, n, n))
         self.Kx = np.zeros((cap, mc, n))
         self.Ku = np.zeros((cap, mc, m))
@@ -160,7 +165,8 @@ class _ConfigCache:
         self.cap = cap
 
     def arrays(self):
-        return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.W, self.C, self.D, self.P, self.Kx, self.Ku,
+        return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
+                self.Ku,
                 self.cand, self.nw, self.w, self.ni, self.ia, self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
 
     def add(self, mask):
@@ -177,6 +183,7 @@ class _ConfigCache:
         self.loop[i] = cfg.loop_mask
         self.lam[i], self.V[i], self.Vinv[i], self.W[i] = cfg.lam, cfg.V, cfg.Vinv, cfg.W
         self.C[i], self.D[i], self.P[i] = cfg.C, cfg.D, cfg.P
+        self.sn[i], self.si[i], self.sv[i] = _sparse_rows(cfg)
         self.Kx[i, :nc], self.Ku[i, :nc], self.cand[i, :nc] = cfg.Kx, cfg.Ku, cfg.cand
         self._fast_lists(i, mask, cfg)
         self.f_ok[i] = 0
@@ -227,6 +234,27 @@ class _ConfigCache:
         self.hvals = np.full(hs, -1, np.int64)
         for i, mk in enumerate(self.masks):
             self._insert(mk, i)
+
+
+def _sparse_rows(cfg):
+    """(counts, indices, values) of the nonzero terms of every output row of ``[C D]``.
+
+    Per row: the nonzero state coefficients first, then the input ones, each in
+    ascending index order (the dense summation order, so the kernel's sums round
+    the same). Memoised on the configuration.
+    """
+    sp = getattr(cfg, "_sparse", None)
+    if sp is None:
+        n = cfg.C.shape[1]
+        M = np.concatenate((cfg.C, cfg.D), axis=1)
+        nz = M != 0.0
+        order = np.argsort(~nz, axis=1, kind="stable")
+        vals = np.take_along_axis(M, order, axis=1)
+        idx = np.where(order >= n, order - n, order)
+        counts = np.stack((nz[:, :n].sum(axis=1), nz[:, n:].sum(axis=1)), axis=1)
+        sp = (counts, idx, vals)
+        cfg._sparse = sp
+    return sp
 
 
 def _integral_channels(ss: StateSpaceModel):

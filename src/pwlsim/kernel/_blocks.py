@@ -43,7 +43,7 @@ SPWM_REGULAR_SYM = 1
 SPWM_REGULAR_ASYM = 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def push_edge(eq_t, eq_g, eq_v, eq_cnt, t, gate, value):
     """Append a gate edge; returns False when the queue is full."""
     n = eq_cnt[0]

@@ -113,7 +113,7 @@ def _lookup(hkeys, hvals, mask):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _device_allowed(dev_kind, dev_gate, gate, d):
     """May device d conduct under the present gates?"""
     if dev_kind[d] == DEV_D:
@@ -121,21 +121,24 @@ def _device_allowed(dev_kind, dev_gate, gate, d):
     return gate[dev_gate[d]] == 1
 
 
-@njit(cache=True)
-def _row(C, D, ci, r, x, u):
-    """y_r = C[ci, r] x + D[ci, r] u (no array views: they cost reference counting)."""
+@njit(cache=True, inline="always")
+def _row(sn, si, sv, ci, r, x, u):
+    """y_r = C[ci, r] x + D[ci, r] u from the sparse rows (nonzero terms only, in
+    the dense order: the same rounding). No array views: they cost reference counting."""
     acc = 0.0
-    for j in range(x.shape[0]):
-        acc += C[ci, r, j] * x[j]
-    for k in range(u.shape[0]):
-        acc += D[ci, r, k] * u[k]
+    nx = sn[ci, r, 0]
+    for a in range(nx):
+        acc += sv[ci, r, a] * x[si[ci, r, a]]
+    for a in range(nx, nx + sn[ci, r, 1]):
+        acc += sv[ci, r, a] * u[si[ci, r, a]]
     return acc
 
 
 @njit(cache=True)
-def _y_all3(C, D, ci, x, u, y):
-    for r in range(y.shape[0]):
-        y[r] = _row(C, D, ci, r, x, u)
+def _y_probes(sn, si, sv, ci, nrec, x, u, y):
+    """The probe rows (the first nrec outputs: the blocks' measurements)."""
+    for r in range(nrec):
+        y[r] = _row(sn, si, sv, ci, r, x, u)
 
 
 @njit(cache=True)
@@ -226,7 +229,7 @@ def run_kernel(
     dev_kind, dev_gate, dev_vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
-    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_C, c_D, c_P, c_Kx, c_Ku, c_cand,
+    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_sn, c_si, c_sv, c_P, c_Kx, c_Ku, c_cand,
     c_nw, c_w, c_ni, c_ia, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
@@ -242,7 +245,8 @@ def run_kernel(
     n = x.shape[0]
     m = in_group.shape[0]
     nd = dev_kind.shape[0]
-    n_out = c_C.shape[1]
+    n_out = c_sn.shape[1]
+    hs_tab = hkeys.shape[0]
     nb = blk_kind.shape[0]
     ngrp = omega.shape[0]
     ni = int_kind.shape[0]
@@ -364,7 +368,16 @@ def run_kernel(
             short_mask = -1  # a voltage loop broken by turning gated transistors off
             for it in range(max_iter):
                 ist[I_NITER] += 1
-                ci = _lookup(hkeys, hvals, mask)
+                # configuration lookup, written out (see _lookup)
+                ci = -1
+                hh = config_hash(mask, hs_tab)
+                for _ in range(hs_tab):
+                    if hkeys[hh] == mask:
+                        ci = hvals[hh]
+                        break
+                    if hkeys[hh] == -1:
+                        break
+                    hh = (hh + 1) % hs_tab
                 if ci < 0:
                     ist[I_MASK] = mask
                     ist[I_NEED] = mask
@@ -473,13 +486,13 @@ def run_kernel(
                     if dev_kind[d] == DEV_SW:
                         continue
                     if (mask >> d) & 1:
-                        i_d = _row(c_C, c_D, ci, row_dev_i + d, xt, u0)
+                        i_d = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, xt, u0)
                         if i_d < -i_tol:
                             newmask &= ~(1 << d)
                             if -i_d > worst:
                                 worst, wdev = -i_d, d
                     elif _device_allowed(dev_kind, dev_gate, gate, d):
-                        v_d = _row(c_C, c_D, ci, row_dev_v + d, xt, u0) - dev_vf[d]
+                        v_d = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, xt, u0) - dev_vf[d]
                         if v_d > v_tol:
                             newmask |= 1 << d
                             if v_d > worst:
@@ -516,8 +529,26 @@ def run_kernel(
                     ist[I_MASK] = mask
                     ist[I_EQ_N] = eq_cnt[0]
                     return ST_EV_FULL  # caller flushes; iteration result is kept
-                ci = _lookup(hkeys, hvals, mask)
-                cb = _lookup(hkeys, hvals, mb)
+                # configuration lookup, written out (see _lookup)
+                ci = -1
+                hh = config_hash(mask, hs_tab)
+                for _ in range(hs_tab):
+                    if hkeys[hh] == mask:
+                        ci = hvals[hh]
+                        break
+                    if hkeys[hh] == -1:
+                        break
+                    hh = (hh + 1) % hs_tab
+                # configuration lookup, written out (see _lookup)
+                cb = -1
+                hh = config_hash(mb, hs_tab)
+                for _ in range(hs_tab):
+                    if hkeys[hh] == mb:
+                        cb = hvals[hh]
+                        break
+                    if hkeys[hh] == -1:
+                        break
+                    hh = (hh + 1) % hs_tab
                 for k in range(m):
                     xb_u[k] = xub[n + k]
                 for j in range(n):
@@ -531,13 +562,13 @@ def run_kernel(
                         ev[e, EV_KIND] = 1.0 if (mask >> d) & 1 else 2.0
                         if cb >= 0:
                             # device quantities before the changes: configuration mb at xub
-                            ev[e, EV_IB] = _row(c_C, c_D, cbi, row_dev_i + d, x2, xb_u)
-                            ev[e, EV_VB] = _row(c_C, c_D, cbi, row_dev_v + d, x2, xb_u)
+                            ev[e, EV_IB] = _row(c_sn, c_si, c_sv, cbi, row_dev_i + d, x2, xb_u)
+                            ev[e, EV_VB] = _row(c_sn, c_si, c_sv, cbi, row_dev_v + d, x2, xb_u)
                         else:
                             ev[e, EV_IB] = 0.0
                             ev[e, EV_VB] = 0.0
-                        ev[e, EV_IA] = _row(c_C, c_D, ci, row_dev_i + d, x, u0)
-                        ev[e, EV_VA] = _row(c_C, c_D, ci, row_dev_v + d, x, u0)
+                        ev[e, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
+                        ev[e, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
                         ev_mask[e] = mask
                         ist[I_EV_N] = e + 1
                         ist[I_NEVT] += 1
@@ -549,7 +580,17 @@ def run_kernel(
                 ist[I_STARTED] = 3  # record the values after the events too
 
         if ist[I_MASK] != ci_mask:
-            ci = _lookup(hkeys, hvals, ist[I_MASK])
+            key = ist[I_MASK]
+            # configuration lookup, written out (see _lookup)
+            ci = -1
+            hh = config_hash(key, hs_tab)
+            for _ in range(hs_tab):
+                if hkeys[hh] == key:
+                    ci = hvals[hh]
+                    break
+                if hkeys[hh] == -1:
+                    break
+                hh = (hh + 1) % hs_tab
             ci_mask = ist[I_MASK]
             if ci < 0:  # pragma: no cover - the iteration guarantees it
                 ci_mask = -1
@@ -570,7 +611,7 @@ def run_kernel(
                 rn = ist[I_REC_N]
                 rec[rn, 0] = t
                 for p in range(nrec):
-                    rec[rn, 1 + p] = _row(c_C, c_D, ci, rec_rows[p], x, u0)
+                    rec[rn, 1 + p] = _row(c_sn, c_si, c_sv, ci, rec_rows[p], x, u0)
                 nbus = bus.shape[0]
                 for b in range(nbus):
                     rec[rn, 1 + nrec + b] = bus[b]
@@ -603,7 +644,7 @@ def run_kernel(
             nbus = bus.shape[0]
             if blk_due:
                 # measurements for the controllers
-                _y_all3(c_C, c_D, ci, x, u0, y)
+                _y_probes(c_sn, c_si, c_sv, ci, nrec, x, u0, y)
                 for b in range(nbus):
                     bus_b[b] = bus[b]
             changed_any = False
@@ -797,18 +838,18 @@ def run_kernel(
             if dev_kind[d] == DEV_SW:
                 continue
             if (mask >> d) & 1:
-                f1 = _row(c_C, c_D, ci, row_dev_i + d, x1, u1)
+                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x1, u1)
                 if f1 < -i_tol:
-                    f0 = _row(c_C, c_D, ci, row_dev_i + d, x, u0)
+                    f0 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
                     row = row_dev_i + d
                     off = 0.0
                 else:
                     continue
             elif _device_allowed(dev_kind, dev_gate, gate, d):
-                f1 = _row(c_C, c_D, ci, row_dev_v + d, x1, u1) - dev_vf[d]
+                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x1, u1) - dev_vf[d]
                 if f1 > v_tol:
                     # solve on -(v - V_f) so the sign convention is "positive = fine"
-                    f0 = -(_row(c_C, c_D, ci, row_dev_v + d, x, u0) - dev_vf[d])
+                    f0 = -(_row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[d])
                     f1 = -f1
                     row = row_dev_v + d
                     off = dev_vf[d]
@@ -836,7 +877,7 @@ def run_kernel(
                     coef(lam, omega, s, E2, G2, R2)
                     apply_coef(Vc, Vi, x, wu, E2, G2, R2, False, work_c, x2)
                     _rotate(U, in_group, R2, U2, u2)
-                    fs = _row(c_C, c_D, ci, row, x2, u2) - off
+                    fs = _row(c_sn, c_si, c_sv, ci, row, x2, u2) - off
                     if sgn < 0.0:
                         fs = -fs
                     if fs > 0.0:
@@ -940,9 +981,9 @@ def run_kernel(
                     acc[q] += w6 * (x[ir] * x[ir] + 4.0 * xm[ir] * xm[ir] + x1[ir] * x1[ir])
                     continue
                 if ir != last_r:
-                    ya = ybuf[q] if reuse else _row(c_C, c_D, ci, ir, x, u0)
-                    ym = _row(c_C, c_D, ci, ir, xm, um)
-                    yb = _row(c_C, c_D, ci, ir, x1, u1)
+                    ya = ybuf[q] if reuse else _row(c_sn, c_si, c_sv, ci, ir, x, u0)
+                    ym = _row(c_sn, c_si, c_sv, ci, ir, xm, um)
+                    yb = _row(c_sn, c_si, c_sv, ci, ir, x1, u1)
                     last_r = ir
                 ybuf[q] = yb
                 if kq == 0:

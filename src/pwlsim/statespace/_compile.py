@@ -94,6 +94,7 @@ class ConfigData:
         "mask", "A", "B", "C", "D", "P", "constrained", "Kx", "Ku", "cand", "invalid", "loop_mask",
         "loop_text", "lam", "V", "Vinv", "W", "fallback", "cutset_text", "cutset_names", "T",
         "kernel_lists",
+        "_sparse",
     )
 
 
@@ -227,6 +228,7 @@ class StateSpaceModel:
         cfg = ConfigData()
         cfg.mask = int(mask)
         cfg.kernel_lists = None
+        cfg._sparse = None
         on = [(mask >> d) & 1 == 1 for d in range(self.nd)]
 
         # --- union-find over resistive branches to find floating groups,

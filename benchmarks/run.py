@@ -43,7 +43,8 @@ import _common as C  # noqa: E402
 
 MOT_VENV = os.path.join(HERE, ".venv-motulator")
 TARGETS = {"R1_sim_s_per_wall_s": 30.0, "ngspice_ratio": 1e4, "warm_start_s": 1.5,
-           "i1_rel_err": 1e-4, "ripple_rel_err": 1e-2}
+           "i1_rel_err": 1e-4, "ripple_rel_err": 1e-2, "R23_sim_s_per_wall_s": 10.0,
+           "R4_wall_s": {"urban": 180.0, "highway": 120.0}}
 
 
 def log(msg):
@@ -79,6 +80,18 @@ class Runner:
             if keep:
                 self.rows.append(res)
         return res
+
+    def script(self, name, args, timeout=7200):
+        """Run a JSON-printing benchmark script (closed_loop.py, cycle_switching.py); keep its rows."""
+        cmd = [sys.executable, os.path.join(HERE, name), *args]
+        p = subprocess.run(cmd, capture_output=True, text=True, env=self.env, timeout=timeout)
+        if p.returncode != 0:
+            tail = (p.stderr or p.stdout).strip().splitlines()[-1:]
+            raise RuntimeError(f"{name} failed: {' | '.join(tail)}")
+        out = json.loads(p.stdout)
+        rows = out if isinstance(out, list) else [out]
+        self.rows.extend(rows)
+        return rows
 
     def absent(self, case, tool, reason):
         self.rows.append({"case": case, "tool": tool, "settings": reason, "sim_s": None, "wall_s": None,
@@ -128,6 +141,7 @@ def main(argv=None):
     ap.add_argument("--json", required=True, help="output JSON file")
     ap.add_argument("--quick", action="store_true", help="reduced set (< 2 min)")
     ap.add_argument("--no-peers", action="store_true", help="skip ngspice and motulator")
+    ap.add_argument("--no-r4", action="store_true", help="skip R4 (whole drive cycles at switching level, ~20 min)")
     ap.add_argument("--default-blas-threads", action="store_true",
                     help="do not set OPENBLAS_NUM_THREADS=1 in the workers (see README)")
     args = ap.parse_args(argv)
@@ -201,6 +215,24 @@ def main(argv=None):
     t_hb = 0.2 if quick else 1.0
     log(f"HB pwlsim {t_hb} s")
     R.spawn({"task": "pwlsim", "case": "HB", "t_end": t_hb, "dt": 1e-6, "repeats": rep})
+
+    # ---- R2 / R3: both drivetrains in closed loop at 50 kW, loss integrals on
+    t_cl = 0.2 if quick else 1.0
+    log(f"R2/R3 closed loop, {t_cl} s")
+    R.script("closed_loop.py", ["--t-end", str(t_cl)])
+
+    # ---- R4: whole EPA cycles at switching level (conventional drivetrain; see cycle_switching.py)
+    if args.no_r4:
+        R.absent("R4", "pwlsim", "skipped (--no-r4)")
+    elif quick:
+        log("R4 stretch: first 20 s of the HWFET at switching level")
+        R.script("cycle_switching.py", ["highway", "--t-end", "20"])
+    else:
+        for cyc in ("highway", "urban"):
+            log(f"R4 {cyc} at switching level (several minutes)")
+            R.script("cycle_switching.py", [cyc])
+        R.absent("R4", "pwlsim (dual inverter)", "not run: the dual split keeps the FC vector on the current axis "
+                 "and cannot hold light-load / high-speed points (issue 3 notes)")
 
     # ---- cost growth
     for T in ([0.025] if quick else [0.025, 0.05, 0.2]):
@@ -407,6 +439,22 @@ def summarise(rows):
             d["ratio_at_matched_accuracy"] = (fastest["wall_s"] / fastest["sim_s"]) / per_pw
             d["target_10000x"] = d["ratio_at_matched_accuracy"] >= TARGETS["ngspice_ratio"]
         s[f"ngspice_{case}"] = d
+    for case in ("R2", "R3"):
+        cl = [r for r in rows if r.get("case") == case and isinstance(r.get("settings"), dict)
+              and r["settings"].get("dt") == 25e-6]
+        if cl:
+            s[f"{case}_dt25us_sim_s_per_wall_s"] = cl[0]["sim_s_per_wall_s"]
+            s[f"target_{case}_10x"] = cl[0]["sim_s_per_wall_s"] >= TARGETS["R23_sim_s_per_wall_s"]
+    for r in rows:
+        if r.get("case") == "R4" and r.get("wall_s"):
+            cyc = r["settings"]["cycle"]
+            s[f"R4_{cyc}_wall_s"] = r["wall_s"]
+            s[f"R4_{cyc}_sim_s"] = r["sim_s"]
+            s[f"R4_{cyc}_eta_switching_level"] = r["eta_switching_level"]
+            s[f"R4_{cyc}_eta_analytic_tier"] = r["eta_analytic_tier"]
+            s[f"R4_{cyc}_peak_rss_MB"] = r["peak_rss_MB"]
+            if r["settings"].get("whole_cycle"):
+                s[f"target_R4_{cyc}"] = bool(r["wall_s"] <= TARGETS["R4_wall_s"][cyc])
     m = _pick(rows, "R1-regasym", "motulator")
     p = _pick(rows, "R1-regasym", "pwlsim")
     if m and p and m.get("wall_s"):
@@ -423,10 +471,13 @@ def print_table(rows, summary):
           f"{'events/s':>9} {'i1_err':>9} {'rip_err':>9} {'RSS_MB':>7}")
     for r in rows:
         dt = r.get("dt", r.get("dt_max"))
-        print(f"{r['case']:12} {r['tool'][:24]:24} {_f(dt):>8} {_f(r['sim_s']):>6} {_f(r['wall_s']):>8} "
-              f"{_f(r['sim_s_per_wall_s']):>9} {_f(r['steps_per_s']):>9} {_f(r['events_per_s']):>9} "
-              f"{_f(r['i1_rel_err'], '{:.2e}'):>9} {_f(r['ripple_rel_err'], '{:.2e}'):>9} {_f(r['peak_rss_MB'], '{:.0f}'):>7}")
-        if r["wall_s"] is None:
+        if dt is None and isinstance(r.get("settings"), dict):
+            dt = r["settings"].get("dt")
+        print(f"{r['case']:12} {r['tool'][:24]:24} {_f(dt):>8} {_f(r.get('sim_s')):>6} {_f(r.get('wall_s')):>8} "
+              f"{_f(r.get('sim_s_per_wall_s')):>9} {_f(r.get('steps_per_s')):>9} {_f(r.get('events_per_s')):>9} "
+              f"{_f(r.get('i1_rel_err'), '{:.2e}'):>9} {_f(r.get('ripple_rel_err'), '{:.2e}'):>9} "
+              f"{_f(r.get('peak_rss_MB'), '{:.0f}'):>7}")
+        if r.get("wall_s") is None:
             print(f"{'':12} {r['settings']}")
     print(json.dumps(summary, indent=1))
 

@@ -419,3 +419,19 @@ def test_kernel_without_jit_matches_jit():
     assert nojit["stats"]["located_crossings"] > 0
     for k in ("signals", "events", "integrals"):
         np.testing.assert_allclose(np.array(nojit[k]), np.array(jit[k]), rtol=1e-12, atol=1e-12, err_msg=k)
+
+
+# ------------------------------------------------------------ event sink (flat memory)
+def test_event_sink_receives_every_event_in_order_and_keeps_none():
+    c = buck(R_L=0.01)
+    kw = dict(t_end=3e-3, dt=1e-6, controls=[PWM("g", 20e3, 0.45)], probes=["V(out)", "I(L1)"])
+    a = simulate(c, **kw)
+    got, cfg = [], []
+    b = simulate(c, settings={"buffer": 16}, event_sink=lambda ev, m: (got.append(ev.copy()), cfg.append(m.copy())),
+                 **kw)
+    assert len(got) > 1  # several flushes
+    assert np.array_equal(np.concatenate(got), a.events)
+    assert np.array_equal(np.concatenate(cfg), a.event_config)
+    assert len(b.events) == 0 and np.array_equal(b.signals, a.signals) and np.array_equal(b.integrals, a.integrals)
+    with pytest.raises(PwlsimError, match="event_sink"):
+        simulate(c, event_sink=3, **kw)

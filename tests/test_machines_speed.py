@@ -85,3 +85,17 @@ def test_current_reference_profile_with_speed_profile():
     assert abs(r.energy["relative_residual"]) < 1e-9
     with pytest.raises(ParameterError, match="increasing"):
         SignalProfile("x", (0.0, 0.0), (1.0, 2.0))
+
+
+def test_long_profiles_interpolate_like_numpy():
+    """A drive-cycle-length profile (thousands of points, found by bisection)."""
+    from numba import njit
+
+    from pwlsim.kernel._drive import interp_hold
+
+    interp = njit(lambda ts, vs, t: interp_hold(ts, vs, t))
+    rng = np.random.default_rng(7)
+    ts = np.cumsum(rng.uniform(0.1, 2.0, 2000))
+    vs = rng.normal(size=2000)
+    for t in np.concatenate((rng.uniform(ts[0] - 5, ts[-1] + 5, 3000), ts[:50], [ts[0], ts[-1]])):
+        assert interp(ts, vs, t) == pytest.approx(float(np.interp(t, ts, vs)), abs=1e-12)

@@ -65,3 +65,35 @@ def test_foc_with_injection_reaches_a_voltage_spwm_cannot():
 def test_bad_zero_sequence_option():
     with pytest.raises(ParameterError, match="zero_sequence"):
         SPWM3("inv", 20e3, 0.5, 50.0, zero_sequence="thirdharmonic")
+
+
+def test_natural_crossing_newton_agrees_with_the_bracketing_solver():
+    """The natural-sampling edge solver (safeguarded Newton) against plain bisection."""
+    from pwlsim.kernel._blocks import _natural_crossing, _ref_sine
+
+    rng = np.random.default_rng(3)
+    n_found = 0
+    for _ in range(3000):
+        m, w = rng.uniform(0.05, 1.15), 2 * np.pi * rng.uniform(1.0, 2000.0)
+        th, ph = rng.uniform(-np.pi, np.pi), int(rng.integers(0, 3))
+        ta = float(rng.integers(0, 40000)) * 25e-6
+        tb, rising = ta + 25e-6, bool(rng.integers(0, 2))
+        tx = _natural_crossing(m, w, th, False, ph, ta, tb, rising)
+
+        def f(t):
+            c = -1 + 2 * (t - ta) / 25e-6 if rising else 1 - 2 * (t - ta) / 25e-6
+            return _ref_sine(m, w, th, False, ph, t) - c
+
+        if (f(ta) > 0) == (f(tb) > 0):
+            assert tx == -np.inf
+            continue
+        lo, hi = ta, tb
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if (f(mid) > 0) == (f(lo) > 0):
+                lo = mid
+            else:
+                hi = mid
+        assert tx == pytest.approx(0.5 * (lo + hi), abs=2e-15 * max(1.0, tb))
+        n_found += 1
+    assert n_found > 1000

@@ -276,7 +276,7 @@ def _integral_channels(ss: StateSpaceModel):
 
 
 def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1, out=None,
-             keep=True, progress=False, settings=None, **kwargs):
+             keep=True, progress=False, settings=None, event_sink=None, **kwargs):
     """Simulate a switched circuit with the fixed-step PWL kernel.
 
     Parameters
@@ -301,6 +301,11 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         Keep the recorded arrays in memory (set False for very long streamed runs).
     progress : bool
         Show a progress bar.
+    event_sink : callable, optional
+        ``event_sink(events, event_config)`` receives every flushed chunk of the
+        event record (arrays as in :class:`Result`; valid during the call only);
+        the events are then not kept in memory, so a long run's memory stays flat
+        (e.g. switching losses accumulated per chunk over a drive cycle).
     settings : dict, optional
         Further :class:`SimSettings` fields (``i_tol``, ``v_tol``, ``max_iter``,
         ``buffer``, ``max_substeps``, ``fast_path``, ``record_substeps``).
@@ -318,6 +323,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     """
     if kwargs:
         raise ParameterError(f"simulate(): unknown keyword argument(s) {sorted(kwargs)}")
+    if event_sink is not None and not callable(event_sink):
+        raise ParameterError(f"simulate(): event_sink must be callable, got {event_sink!r}")
     settings = dict(settings or {})
     allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps"}
     if set(settings) - allowed:
@@ -474,12 +481,15 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 if writer is not None:
                     writer.append_samples(rec[:r_n, 0], rec[:r_n, 1:1 + len(sig_names)], rec[:r_n, nsig:])
                     writer.append_events(ev[:e_n], ev_mask[:e_n])
+                if event_sink is not None and e_n > 0:
+                    event_sink(ev[:e_n], ev_mask[:e_n])
                 if keep:
                     last = status == K.ST_DONE and not chunks_rec
                     # the only chunk of a run is handed over without a copy
                     chunks_rec.append(rec[:r_n] if last else rec[:r_n].copy())
-                    chunks_ev.append(ev[:e_n] if last else ev[:e_n].copy())
-                    chunks_evm.append(ev_mask[:e_n] if last else ev_mask[:e_n].copy())
+                    if event_sink is None:
+                        chunks_ev.append(ev[:e_n] if last else ev[:e_n].copy())
+                        chunks_evm.append(ev_mask[:e_n] if last else ev_mask[:e_n].copy())
                 ist[K.I_REC_N] = 0
                 ist[K.I_EV_N] = 0
                 if bar is not None:

@@ -67,6 +67,15 @@ def _parser():
     sub.choices["table4"].add_argument("--scheduler", default=None, metavar="ADDRESS",
                                        help="dask scheduler for --tier loss_map (default: local 2-process cluster)")
 
+    cs = sub.add_parser("cycle-switching", help="a drive cycle at switching level, conventional drivetrain "
+                                                 "(issue 7 R4; the whole HWFET takes minutes)")
+    cs.add_argument("cycle", choices=("highway", "urban"))
+    cs.add_argument("--t-end", type=_float, default=None, help="simulate only the first T seconds")
+    cs.add_argument("--dt", type=_float, default=25e-6, help="kernel step [s] (default 25e-6)")
+    cs.add_argument("--out", default="out", help="output directory (default: out)")
+    cs.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
+    cs.add_argument("--json", action="store_true", help="print the JSON result")
+
     rp = sub.add_parser("reproduce", help="every study of the paper and DIR/REPORT.md")
     rp.add_argument("--out", default="out", help="output directory (default: out)")
     rp.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
@@ -223,6 +232,30 @@ def _cmd_study(a):
     return 0
 
 
+def _cmd_cycle_switching(a):
+    from .scenario import load_scenario
+    from .studies import run_cycle
+    from .studies._cycle_switching import run_cycle_switching
+
+    sc = load_scenario(a.scenario)
+    res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty())
+    res.pop("_series")
+    res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency("conventional")["eta"]
+    os.makedirs(a.out, exist_ok=True)
+    path = os.path.join(a.out, f"cycle_switching_{a.cycle}.json")
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(res, f, indent=1, default=float)
+    os.replace(tmp, path)
+    if a.json:
+        print(json.dumps(res, default=float))
+    else:
+        print(f"cycle-switching {a.cycle} -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
+              f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
+              f"{100 * res['eta_analytic_tier']:.2f} % analytic tier")
+    return 0
+
+
 def _cmd_reproduce(a):
     from .studies._reproduce import run_reproduce
 
@@ -238,7 +271,8 @@ def main(argv=None):
         return {"simulate": _cmd_simulate, "info": _cmd_info, "demo": _cmd_demo, "export-spice": _cmd_export_spice,
                 "fig5": _cmd_study,
                 "fig6": _cmd_study,
-                "table4": _cmd_study, "fig7": _cmd_study, "reproduce": _cmd_reproduce}[args.cmd](args)
+                "table4": _cmd_study, "fig7": _cmd_study, "reproduce": _cmd_reproduce,
+                "cycle-switching": _cmd_cycle_switching}[args.cmd](args)
     except PwlsimError as exc:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"pwlsim: error: {msg}\n")

@@ -93,9 +93,15 @@ def interp_hold(ts, vs, t):
         return vs[0]
     if t >= ts[n - 1]:
         return vs[n - 1]
-    j = 0
-    while ts[j + 1] < t:
-        j += 1
+    # bisection: ts[j] < t <= ts[j + 1] (a drive cycle has thousands of points)
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ts[mid] < t:
+            lo = mid
+        else:
+            hi = mid
+    j = lo
     return vs[j] + (vs[j + 1] - vs[j]) * (t - ts[j]) / (ts[j + 1] - ts[j])
 
 

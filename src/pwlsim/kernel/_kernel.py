@@ -863,21 +863,75 @@ def run_kernel(
             if flo <= 0.0:
                 sroot = 0.0
             else:
-                lam = c_lam[ci]
-                Vc = c_V[ci]
-                Vi = c_Vinv[ci]
                 if not have_wu:
-                    input_wu(c_W[ci], U, in_group, wu)
+                    for g in range(ngrp):
+                        for i in range(n):
+                            wu[g, i] = 0.0
+                    for k in range(m):
+                        uk = U[k]
+                        if uk == 0.0:
+                            continue
+                        for i in range(n):
+                            wu[in_group[k], i] += c_W[ci, i, k] * uk
                     have_wu = True
+                # the checked row in modal form, written out (no helper calls in the
+                # loop): y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi]
+                #               + sum_k D_rk Re(U_k e^{j w_k s})
+                nx = c_sn[ci, row, 0]
+                nu = c_sn[ci, row, 1]
+                for i in range(n):
+                    a = 0.0j
+                    for j in range(n):
+                        a += c_Vinv[ci, i, j] * x[j]
+                    E2[i] = a
+                    b = 0.0j
+                    for q in range(nx):
+                        b += c_sv[ci, row, q] * c_V[ci, c_si[ci, row, q], i]
+                    work_c[i] = b
                 sroot = hi
                 for _ in range(60):
                     s = lo - flo * (hi - lo) / (fhi - flo)
                     if not (lo < s < hi):
                         s = 0.5 * (lo + hi)
-                    coef(lam, omega, s, E2, G2, R2)
-                    apply_coef(Vc, Vi, x, wu, E2, G2, R2, False, work_c, x2)
-                    _rotate(U, in_group, R2, U2, u2)
-                    fs = _row(c_sn, c_si, c_sv, ci, row, x2, u2) - off
+                    for g in range(ngrp):
+                        w = omega[g]
+                        R2[g] = complex(np.cos(w * s), np.sin(w * s)) if w != 0.0 else 1.0 + 0.0j
+                    fs = -off
+                    for i in range(n):
+                        li = c_lam[ci, i]
+                        real = li.imag == 0.0
+                        if real:
+                            er = np.exp(li.real * s)
+                            e = complex(er, 0.0)
+                        else:
+                            er = 0.0
+                            e = np.exp(li * s)
+                        a = e * E2[i]
+                        for g in range(ngrp):
+                            wgi = wu[g, i]
+                            if wgi == 0.0:
+                                continue
+                            w = omega[g]
+                            if w == 0.0 and real:
+                                zr = -li.real * s
+                                if zr == 0.0:
+                                    gg = complex(s, 0.0)
+                                elif abs(zr) < 0.5:
+                                    gg = complex(s * er * phi1_real(zr), 0.0)
+                                else:
+                                    gg = complex((1.0 - er) / (-li.real), 0.0)
+                            else:
+                                z = (complex(0.0, w) - li) * s
+                                if z.real * z.real + z.imag * z.imag < 0.25:
+                                    gg = s * e * phi1_horner(z)
+                                else:
+                                    gg = (R2[g] - e) / (complex(0.0, w) - li)
+                            a += gg * wgi
+                        cr = work_c[i]
+                        fs += cr.real * a.real - cr.imag * a.imag
+                    for q in range(nx, nx + nu):
+                        k = c_si[ci, row, q]
+                        fs += c_sv[ci, row, q] * (U[k] * R2[in_group[k]]).real
                     if sgn < 0.0:
                         fs = -fs
                     if fs > 0.0:

@@ -1,6 +1,7 @@
 """The paper's studies: Fig. 5, Fig. 6 (analytic and simulated), drive-cycle tier (Table 4, Fig. 7)."""
 
 from ._cycle import SYSTEMS, CycleResult, SystemCycle, eq19_efficiency, run_cycle, time_weights
+from ._cycle_switching import cycle_references, run_cycle_switching
 from ._fig6_analytic import PAPER_FIG6_RATIO, analytic_point_losses, fig6_analytic, ratio_sweep
 from ._fig5 import count_levels, phase_metrics, run_fig5
 from ._fig6 import fig6_point, run_fig6
@@ -32,4 +33,6 @@ __all__ = [
     "analytic_point_losses",
     "ratio_sweep",
     "fig6_analytic",
+    "run_cycle_switching",
+    "cycle_references",
 ]

@@ -1,0 +1,41 @@
+"""R4 of issue 7: a whole EPA cycle at switching level, conventional drivetrain, closed loop;
+prints one JSON row (wall time, peak RSS, eq. (19) efficiency beside the analytic tier).
+
+    python benchmarks/cycle_switching.py highway [--t-end S] [--dt 25e-6] [--json OUT.json]
+"""
+
+import argparse
+import json
+import resource
+
+from pwlsim.scenario import load_scenario
+from pwlsim.studies import run_cycle
+from pwlsim.studies._cycle_switching import run_cycle_switching
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("cycle", choices=["highway", "urban"])
+    ap.add_argument("--t-end", type=float, default=None)
+    ap.add_argument("--dt", type=float, default=25e-6)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    sc = load_scenario()
+    o = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end)
+    o.pop("_series")
+    analytic = run_cycle(sc, a.cycle).efficiency("conventional")
+    row = {"case": "R4", "tool": "pwlsim", "settings": {"cycle": a.cycle, "system": "conventional", "dt": a.dt,
+                                                         "losses": "extracted (event sink, integrals)",
+                                                         "whole_cycle": a.t_end is None},
+           "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
+           "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"], "detail": o}
+    text = json.dumps(row, indent=1, default=float)
+    print(text)
+    if a.json:
+        with open(a.json, "w") as f:
+            f.write(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,254 @@
+r"""Drive cycles at switching level (issue 7, R4): the conventional drivetrain in closed loop.
+
+The whole EPA schedule is simulated by the PWL kernel with every switching event:
+
+* the vehicle model of the analytic tier (eqs. 15–17, the scenario's
+  ``readings.acceleration``) gives the motor speed and torque at the 1 Hz samples;
+  the machine's speed follows them (:class:`~pwlsim.control.SpeedProfile`, linear
+  between samples, updated at ``f_profile``);
+* the current references are the steady-state dq point of that torque and speed
+  under the DC-link voltage limit (i_d = 0 below base speed, field weakening
+  above: :func:`~pwlsim.machines.steady_state_point`, the analytic tier's plan),
+  as :class:`~pwlsim.control.SignalProfile` signals read by the FOC;
+* the in-kernel supervisor filters the FOC's motor power estimate into the FC
+  power reference (the analytic tier's ``supervisor_step``), which the boost
+  current controller follows; the battery takes the rest (and the regenerated
+  power).
+
+The devices are ideal switches in the circuit (as in PLECS, their electrical
+model and their loss model are separate), so the sources deliver the shaft power
+plus the resistive losses only; the device losses are computed from the
+simulated currents, voltages and switching events and added as in the analytic
+tier (``P_dc = P_ac + P_loss``). Losses come from the run itself: conduction from the kernel's exact integrals,
+switching and recovery energies from the event record, accumulated per chunk
+(:func:`~pwlsim.simulate`'s ``event_sink``) so memory stays flat, and copper and
+inductor losses from the winding and boost-inductor ∫i². They are averaged over
+bins of ``t_bin`` and put through the same eq. (19) as the analytic tier
+(:func:`~pwlsim.studies.eq19_efficiency`), with the mechanical power the
+machine's back-EMFs absorb as ``P_ac``.
+
+The dual-inverter drivetrain is not run at switching level over a cycle: its
+split controller keeps the FC voltage vector on the current axis and cannot hold
+light-load and high-speed points (see the issue-3 notes), so a cycle run would
+not track the schedule.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._errors import ScenarioError
+from .._simulate import simulate
+from ..circuit import Capacitor, Circuit, Diode, HalfBridge, Inductor, Resistor, ThreePhaseInverter, VoltageSource
+from ..control import FOC, BoostCurrentControl, FuelCellThevenin, SignalProfile, SpeedProfile
+from ..losses import CATEGORIES
+from ..machines import PMSM, steady_state_point
+from ..vehicle import acceleration, load_cycle, motor_speed_torque, road_load
+from ._cycle import eq19_efficiency
+from ._systems import _supervisor
+
+__all__ = ["run_cycle_switching", "cycle_references"]
+
+
+def cycle_references(sc, cycle):
+    """Per 1 Hz sample: t [s], motor speed [rpm], torque [N m], P_ac [W], i_d, i_q [A]."""
+    cyc = sc.cycle(cycle) if cycle in ("highway", "urban") else load_cycle(cycle)
+    t = np.asarray(cyc.t, float)
+    v = np.asarray(cyc.v, float)
+    a = acceleration(cyc, sc.readings.acceleration)
+    rl = road_load(sc.vehicle, v, a)
+    ms = motor_speed_torque(sc.vehicle, v, rl.P_ac)
+    u_max = 0.5 * sc.converters.m_max * sc.battery.conventional.V_oc
+    sp = steady_state_point(sc.motor, np.maximum(ms.omega_m, 1e-9), ms.T, u_max)
+    i_d = np.where(ms.omega_m > 0, sp.i_d, 0.0)
+    i_q = np.where(ms.omega_m > 0, sp.i_q, 0.0)
+    return cyc, t, np.asarray(ms.rpm, float), np.asarray(ms.T, float), np.asarray(rl.P_ac, float), i_d, i_q
+
+
+def _build(sc, t, rpm, i_d, i_q, f_profile):
+    cv, bat, fc = sc.converters, sc.battery.conventional, sc.fuel_cell
+    pwl = fc.pwl()
+    c = Circuit("conventional-cycle")
+    # stack: Thevenin source updated at control rate behind an ideal diode; the series
+    # resistance is the steepest PWL slope (the sampled update is stable on every
+    # segment the supervisor can visit; at steady state the terminal voltage is on the
+    # curve whatever the choice)
+    R_s = float(np.max(pwl.R))
+    seg = int(np.argmax(pwl.R))
+    c.add(VoltageSource("Efc", "fc_e", "0", waveform="signal", signal="fc.E", value=float(pwl.E[seg])))
+    c.add(Resistor("Rfc", "fc_e", "fc_r", R=R_s))
+    c.add(Diode("Dfc", "fc_r", "fc"))
+    c.add(Capacitor("Cfc", "fc", "0", C=sc.dc_link.C_fc, R_esr=sc.dc_link.R_esr_fc))
+    c.add(Inductor("Lb", "fc", "sw", L=cv.L_boost, R=cv.R_boost))
+    c.add(HalfBridge("boost", "p", "0", "sw"))
+    if bat.R_int > 0:
+        c.add(VoltageSource("Vbat", "pb", "0", value=bat.V_oc)).add(Resistor("Rbat", "pb", "p", R=bat.R_int))
+    else:
+        c.add(VoltageSource("Vbat", "p", "0", value=bat.V_oc))
+    c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c"))
+    M = PMSM("M", ("a", "b", "c"), sc.motor, float(rpm[0]), speed_signal="M.w_e")
+    c.add(M)
+    sup = sc.supervisor
+    p_min = sup.P_min
+    ctl = [
+        SpeedProfile(M, tuple(t), tuple(rpm), f_s=f_profile),
+        SignalProfile("id_ref", tuple(t), tuple(i_d), f_s=f_profile),
+        SignalProfile("iq_ref", tuple(t), tuple(i_q), f_s=f_profile),
+        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3),
+        FOC("inv", M, 0.0, 0.0, cv.f_sw_conventional, bat.V_oc, m_max=cv.m_max,
+            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref"),
+        _supervisor(sc, "inv.P_e", p_min),
+        BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc,
+                            p_ref_signal="sup.P_fc_ref"),
+    ]
+    i_fc0 = float(fc.I_for_power(p_min)) if p_min > 0 else 0.0
+    start = {"V(Cfc)": float(pwl.V(i_fc0)), "I(Lb)": i_fc0}
+    x0 = [start.get(nm, 0.0) for nm in c.compile().state_names()]
+    return c, ctl, M, x0
+
+
+class _SwitchingEnergy:
+    """Event sink: switching and recovery energies per converter, category and bin."""
+
+    def __init__(self, device_names, models, t_bin, n_bins):
+        self.t_bin, self.n = t_bin, n_bins
+        self.dev = []
+        for d, name in enumerate(device_names):
+            prefix = name.split(".")[0]
+            if prefix in models:
+                self.dev.append((d, prefix, name.endswith(".T"), models[prefix]))
+        self.E = {(p, k): np.zeros(n_bins) for (_, p, _, _) in self.dev for k in ("T_sw", "D_rec")}
+        self.count = 0
+
+    def __call__(self, ev, _cfg):
+        self.count += len(ev)
+        k = np.minimum((ev[:, 0] / self.t_bin).astype(np.int64), self.n - 1)
+        for d, prefix, is_T, model in self.dev:
+            sel = ev[:, 1] == d
+            if not np.any(sel):
+                continue
+            e, kk = ev[sel], k[sel]
+            if is_T:
+                on, off = e[:, 2] == 1, e[:, 2] == 2
+                E = np.zeros(len(e))
+                E[on] = model.E_on(np.abs(e[on, 4]), np.abs(e[on, 5]))
+                E[off] = model.E_off(np.abs(e[off, 3]), np.abs(e[off, 6]))
+                self.E[(prefix, "T_sw")] += np.bincount(kk, weights=E, minlength=self.n)
+            else:
+                off = e[:, 2] == 2
+                E = np.zeros(len(e))
+                E[off] = model.E_rr(np.abs(e[off, 3]), np.abs(e[off, 6]))
+                self.E[(prefix, "D_rec")] += np.bincount(kk, weights=E, minlength=self.n)
+
+
+def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, progress=False):
+    """The conventional drivetrain over a drive cycle at switching level.
+
+    Parameters
+    ----------
+    sc : Scenario
+    cycle : str
+        ``"highway"``, ``"urban"`` or a cycle name/path for :func:`~pwlsim.vehicle.load_cycle`.
+    dt : float
+        Kernel step [s] (switching instants are exact at any step).
+    t_end : float, optional
+        Simulate only the first ``t_end`` seconds (default: the whole cycle).
+    t_bin : float
+        Averaging bin of the loss and power series [s] (a multiple of ``dt``).
+    f_profile : float
+        Update rate of the speed and current-reference profiles [Hz].
+
+    Returns
+    -------
+    dict
+        Efficiency by eq. (19) (the scenario's readings), energies [J] by
+        converter and category, tracking errors, kernel statistics, wall time.
+    """
+    cyc, t, rpm, T, P_ac_cycle, i_d, i_q = cycle_references(sc, cycle)
+    T_cyc = float(t[-1])
+    t_end = T_cyc if t_end is None else float(t_end)
+    if not 0 < t_end <= T_cyc:
+        raise ScenarioError(f"run_cycle_switching: t_end must be in (0, {T_cyc}] s, got {t_end}")
+    dec = max(1, int(round(t_bin / dt)))
+    t_bin = dec * dt
+    n_bins = int(round(t_end / t_bin))
+    t_end = n_bins * t_bin
+    c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile)
+    models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}
+    # the device names (event record columns) of the compiled netlist
+    from ..statespace import StateSpaceModel
+
+    sink = _SwitchingEnergy(StateSpaceModel(c.compile(), []).dev_names, models, t_bin, n_bins)
+    wall0 = time.perf_counter()
+    r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=[], x0=x0, decimation=dec, event_sink=sink,
+                 progress=progress, settings={"buffer": 1 << 18})
+    wall = time.perf_counter() - wall0
+    tt = r.t
+    k = np.searchsorted(tt, t_bin * np.arange(n_bins + 1) - 0.5 * dt)
+    if len(tt) < n_bins + 1 or np.max(np.abs(tt[k] - t_bin * np.arange(n_bins + 1))) > 1e-9:
+        raise ScenarioError("run_cycle_switching: the record does not hold every bin edge")
+
+    def d(name):
+        return np.diff(r.integral(name)[k])
+
+    # conduction per converter and category [J per bin]
+    E = {}
+    for prefix, model in models.items():
+        cat = {kk: np.zeros(n_bins) for kk in CATEGORIES}
+        for name in r.device_names:
+            if name.split(".")[0] != prefix:
+                continue
+            di, di2 = d(f"int_i({name})"), d(f"int_i2({name})")
+            if name.endswith(".T"):
+                cat["T_cond"] += model.E_cond_T(di, di2)
+            else:
+                cat["D_cond"] += model.E_cond_D(di, di2)
+        cat["T_sw"] = sink.E[(prefix, "T_sw")]
+        cat["D_rec"] = sink.E[(prefix, "D_rec")]
+        E[prefix] = cat
+    R_s = sc.motor.R_s
+    E_cu = R_s * sum(d(f"int_i2(M.L{x})") for x in "abc")
+    E_Lb = sc.converters.R_boost * d("int_i2(Lb)")
+    E_esr = sc.dc_link.R_esr_fc * d("int_i2(Cfc.esr)")
+    E_stack_R = float(np.max(sc.fuel_cell.pwl().R)) * d("int_i2(Rfc)")
+    # int_p(source) is the power a source absorbs: the back-EMFs absorb the mechanical
+    # power, the stack and the battery deliver theirs
+    E_mech = sum(d(nm) for nm in r.integral_names if nm.startswith("int_p(M.e"))
+    E_fc = -sum(d(nm) for nm in r.integral_names if nm.startswith("int_p(Efc)"))
+    E_bat = -sum(d(nm) for nm in r.integral_names if nm.startswith("int_p(Vbat)"))
+    E_loss = sum(sum(v for v in cat.values()) for cat in E.values()) + E_cu + E_Lb + E_esr
+    w = np.full(n_bins, t_bin)
+    P_ac, P_loss, P_cu = E_mech / t_bin, E_loss / t_bin, E_cu / t_bin
+    eta = eq19_efficiency(P_ac, P_ac + P_loss, P_loss, P_cu, w, sc.readings.copper_in_eq19,
+                          sc.readings.braking_output)
+    # tracking: mechanical power of the run vs the schedule's (1 Hz, interpolated to bin centres)
+    tc = t_bin * (np.arange(n_bins) + 0.5)
+    P_ref = np.interp(tc, t, P_ac_cycle)
+    out = {
+        "cycle": cyc.name, "system": "conventional", "t_end_s": t_end, "dt_s": dt, "t_bin_s": t_bin,
+        "wall_s": wall, "sim_s_per_wall_s": t_end / wall,
+        "eta_eq19": eta,
+        "energy_J": {
+            "mechanical": float(np.sum(E_mech)),
+            "mechanical_motoring": float(np.sum(np.maximum(E_mech, 0.0))),
+            "mechanical_braking": float(np.sum(np.minimum(E_mech, 0.0))),
+            "schedule_mechanical": float(np.sum(P_ref) * t_bin),
+            "fc_source": float(np.sum(E_fc)), "battery_source": float(np.sum(E_bat)),  # EMF of the stack model
+            "copper": float(np.sum(E_cu)), "boost_inductor": float(np.sum(E_Lb)), "dc_link_esr": float(np.sum(E_esr)),
+            "stack_series_R": float(np.sum(E_stack_R)),
+            "fc_terminal": float(np.sum(E_fc - E_stack_R)),
+            **{f"{p}.{kk}": float(np.sum(v)) for p, cat in E.items() for kk, v in cat.items()},
+            "losses_total": float(np.sum(E_loss)),
+        },
+        "tracking": {
+            "P_mech_rms_error_W": float(np.sqrt(np.mean((P_ac - P_ref) ** 2))),
+            "P_mech_max_abs_error_W": float(np.max(np.abs(P_ac - P_ref))),
+        },
+        "events": int(sink.count),
+        "stats": r.stats,
+        "energy_audit_relative_residual": float(r.energy["relative_residual"]),
+    }
+    out["_series"] = {"t": tc, "P_ac": P_ac, "P_ref": P_ref, "P_loss": P_loss}
+    return out

@@ -1,0 +1,52 @@
+"""Drive cycle at switching level (issue 7, R4): a short stretch of the HWFET."""
+
+import numpy as np
+import pytest
+
+from pwlsim import PwlsimError
+from pwlsim.scenario import load_scenario
+from pwlsim.studies._cycle_switching import cycle_references, run_cycle_switching
+
+
+@pytest.fixture(scope="module")
+def sc():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def hwy6(sc):
+    return run_cycle_switching(sc, "highway", dt=25e-6, t_end=6.0)
+
+
+def test_the_run_tracks_the_schedule(hwy6):
+    s = hwy6["_series"]
+    late = s["t"] > 4.0  # after the launch from rest (1 Hz references, PI settling)
+    assert np.allclose(s["P_ac"][late], s["P_ref"][late], rtol=0.02, atol=200.0)
+    e = hwy6["energy_J"]
+    assert e["mechanical"] == pytest.approx(e["schedule_mechanical"], rel=0.05)
+
+
+def test_energy_bookkeeping_closes(hwy6):
+    e = hwy6["energy_J"]
+    assert abs(hwy6["energy_audit_relative_residual"]) < 1e-8
+    for k in ("inv.T_cond", "inv.D_cond", "inv.T_sw", "inv.D_rec", "boost.T_cond", "boost.D_cond", "copper"):
+        assert e[k] > 0.0, k
+    # ideal switches: the sources deliver the shaft power and the resistive losses (the
+    # device losses are computed from the waveforms); the rest is stored energy (~20 J
+    # in the windings at 6 s, the DC-link capacitor starts at its operating voltage)
+    lhs = e["fc_source"] + e["battery_source"]
+    resistive = e["copper"] + e["boost_inductor"] + e["dc_link_esr"] + e["stack_series_R"]
+    assert lhs == pytest.approx(e["mechanical"] + resistive, rel=2e-3)
+    assert 0.5 < hwy6["eta_eq19"]["eta"] < 1.0
+    assert hwy6["events"] == hwy6["stats"]["events"] > 100000
+
+
+def test_references_and_validation(sc):
+    cyc, t, rpm, T, P, i_d, i_q = cycle_references(sc, "highway")
+    assert len(t) == len(rpm) == len(i_q) and np.all(rpm >= 0)
+    moving = rpm > 0
+    # the dq references give the schedule's torque: T = 1.5 p psi_m i_q (non-salient)
+    m = sc.motor
+    assert np.allclose(1.5 * m.p * m.psi_m * i_q[moving], T[moving], rtol=1e-9, atol=1e-9)
+    with pytest.raises(PwlsimError, match="t_end"):
+        run_cycle_switching(sc, "highway", t_end=1e6)

@@ -423,9 +423,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     gate = np.zeros(max(1, len(net.gates)), np.int64)
     acc = np.zeros(len(ch))
     xub = np.zeros(n + m)  # state and inputs before the present instant's changes
-    eq_t = np.zeros(256)
-    eq_g = np.zeros(256, np.int64)
-    eq_v = np.zeros(256, np.int64)
+    eq = np.zeros((257, 3))  # gate-edge queue (kernel._blocks.push_edge)
     max_iter = st.max_iter or (2 * nd + 8)
     max_sub = st.max_substeps or max(1000, int(1e8 * st.dt))
 
@@ -463,7 +461,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 blk_kind, blk_par, blk_st, blk_next, bus,
                 st.dt, st.t_end, st.decimation, st.i_tol, st.v_tol, max_iter, max_sub, int(st.fast_path),
                 int(st.record_substeps),
-                fst, ist, x, gate, theta, omega, acc, xub, eq_t, eq_g, eq_v,
+                fst, ist, x, gate, theta, omega, acc, xub, eq,
                 rec, ev, ev_mask,
                 wf, wc, wi, wg,
             )

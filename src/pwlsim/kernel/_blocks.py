@@ -44,15 +44,17 @@ SPWM_REGULAR_ASYM = 2
 
 
 @njit(cache=True, inline="always")
-def push_edge(eq_t, eq_g, eq_v, eq_cnt, t, gate, value):
-    """Append a gate edge; returns False when the queue is full."""
-    n = eq_cnt[0]
-    if n >= eq_t.shape[0]:
+def push_edge(eq, t, gate, value):
+    """Append a gate edge to the queue ``eq`` (row 0: [count, -, -]; rows 1..count:
+    [t, gate, value]: one array, so a call costs one reference count, not four);
+    returns False when the queue is full."""
+    n = int(eq[0, 0])
+    if n + 1 >= eq.shape[0]:
         return False
-    eq_t[n] = t
-    eq_g[n] = gate
-    eq_v[n] = value
-    eq_cnt[0] = n + 1
+    eq[n + 1, 0] = t
+    eq[n + 1, 1] = gate
+    eq[n + 1, 2] = value
+    eq[0, 0] = n + 1
     return True
 
 
@@ -148,7 +150,7 @@ def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
 
 
 @njit(cache=True)
-def block_sample(kind, par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def block_sample(kind, par, st, t, y, bus, eq):
     """Run one block at its sampling instant ``t``; returns its next sampling instant.
 
     Returns -1.0 if the edge queue overflowed, -2.0 for an unknown kind.
@@ -160,29 +162,29 @@ def block_sample(kind, par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
         k = st[0]
         ts = t0 + k * T
         if d <= 0.0:
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts, g, 0)
+            ok &= push_edge(eq, ts, g, 0)
             if gc >= 0:
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + dead, gc, 1)
+                ok &= push_edge(eq, ts + dead, gc, 1)
         elif d >= 1.0:
             if gc >= 0:
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts, gc, 0)
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + dead, g, 1)
+                ok &= push_edge(eq, ts, gc, 0)
+            ok &= push_edge(eq, ts + dead, g, 1)
         else:
             if gc >= 0:
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts, gc, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + dead, g, 1)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + d * T, g, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + d * T + dead, gc, 1)
+                ok &= push_edge(eq, ts, gc, 0)
+                ok &= push_edge(eq, ts + dead, g, 1)
+                ok &= push_edge(eq, ts + d * T, g, 0)
+                ok &= push_edge(eq, ts + d * T + dead, gc, 1)
             else:
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts, g, 1)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ts + d * T, g, 0)
+                ok &= push_edge(eq, ts, g, 1)
+                ok &= push_edge(eq, ts + d * T, g, 0)
         st[0] = k + 1
         nxt = t0 + (k + 1) * T
     elif kind == BLK_SCHEDULE:
         i = int(st[0])
         count = int(par[0])
         if i < count:
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, par[1 + 3 * i], int(par[2 + 3 * i]), int(par[3 + 3 * i]))
+            ok &= push_edge(eq, par[1 + 3 * i], int(par[2 + 3 * i]), int(par[3 + 3 * i]))
             i += 1
             st[0] = i
         nxt = par[1 + 3 * i] if i < count else np.inf
@@ -222,38 +224,38 @@ def block_sample(kind, par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
             if const:
                 # constant over the half period
                 if upper:
-                    ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_lo, 0)
-                    ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_hi, 1)
+                    ok &= push_edge(eq, ta, g_lo, 0)
+                    ok &= push_edge(eq, ta + dead, g_hi, 1)
                 else:
-                    ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_hi, 0)
-                    ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_lo, 1)
+                    ok &= push_edge(eq, ta, g_hi, 0)
+                    ok &= push_edge(eq, ta + dead, g_lo, 1)
             elif rising:
                 # upper on at the minimum, turns off where the carrier passes the reference
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_lo, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_hi, 1)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx, g_hi, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx + dead, g_lo, 1)
+                ok &= push_edge(eq, ta, g_lo, 0)
+                ok &= push_edge(eq, ta + dead, g_hi, 1)
+                ok &= push_edge(eq, tx, g_hi, 0)
+                ok &= push_edge(eq, tx + dead, g_lo, 1)
             else:
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_hi, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_lo, 1)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx, g_lo, 0)
-                ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx + dead, g_hi, 1)
+                ok &= push_edge(eq, ta, g_hi, 0)
+                ok &= push_edge(eq, ta + dead, g_lo, 1)
+                ok &= push_edge(eq, tx, g_lo, 0)
+                ok &= push_edge(eq, tx + dead, g_hi, 1)
         st[0] = k + 1
         nxt = tb
     elif kind == BLK_FOC:
-        return foc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return foc_sample(par, st, t, y, bus, eq)
     elif kind == BLK_BOOST:
-        return boost_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return boost_sample(par, st, t, y, bus, eq)
     elif kind == BLK_DUAL:
-        return dual_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return dual_sample(par, st, t, y, bus, eq)
     elif kind == BLK_FC:
-        return fc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return fc_sample(par, st, t, y, bus, eq)
     elif kind == BLK_SUPERVISOR:
-        return supervisor_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return supervisor_sample(par, st, t, y, bus, eq)
     elif kind == BLK_SPEED:
-        return speed_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return speed_sample(par, st, t, y, bus, eq)
     elif kind == BLK_PROFILE:
-        return profile_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+        return profile_sample(par, st, t, y, bus, eq)
     else:
         return -2.0
     if not ok:

@@ -40,7 +40,7 @@ def inv_park(theta, d, q, out):
 
 
 @njit(cache=True)
-def leg_edges(eq_t, eq_g, eq_v, eq_cnt, ta, half, rising, r, g_hi, g_lo, dead):
+def leg_edges(eq, ta, half, rising, r, g_hi, g_lo, dead):
     """Edges of one leg over the carrier half-period [ta, ta+half] for a held reference r.
 
     Regular sampling: upper switch on while r exceeds the triangular carrier
@@ -50,18 +50,18 @@ def leg_edges(eq_t, eq_g, eq_v, eq_cnt, ta, half, rising, r, g_hi, g_lo, dead):
     r = min(1.0, max(-1.0, r))
     if rising:
         tx = ta + (r + 1.0) * 0.5 * half
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_lo, 0)
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_hi, 1)
+        ok &= push_edge(eq, ta, g_lo, 0)
+        ok &= push_edge(eq, ta + dead, g_hi, 1)
         if r < 1.0:
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx, g_hi, 0)
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx + dead, g_lo, 1)
+            ok &= push_edge(eq, tx, g_hi, 0)
+            ok &= push_edge(eq, tx + dead, g_lo, 1)
     else:
         tx = ta + (1.0 - r) * 0.5 * half
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta, g_hi, 0)
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, ta + dead, g_lo, 1)
+        ok &= push_edge(eq, ta, g_hi, 0)
+        ok &= push_edge(eq, ta + dead, g_lo, 1)
         if r > -1.0:
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx, g_lo, 0)
-            ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tx + dead, g_hi, 1)
+            ok &= push_edge(eq, tx, g_lo, 0)
+            ok &= push_edge(eq, tx + dead, g_hi, 1)
     return ok
 
 
@@ -155,7 +155,7 @@ def _limit(v_d, v_q, v_lim):
 
 
 @njit(cache=True)
-def foc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def foc_sample(par, st, t, y, bus, eq):
     fc, tc0, mode, dead = par[0], par[1], int(par[2]), par[3]
     half = 0.5 / fc
     k = st[0]
@@ -206,7 +206,7 @@ def foc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
             r[x] = st[3 + x]
     ok = True
     for x in range(3):
-        ok &= leg_edges(eq_t, eq_g, eq_v, eq_cnt, ta, half, rising, r[x], int(par[4 + 2 * x]), int(par[5 + 2 * x]), dead)
+        ok &= leg_edges(eq, ta, half, rising, r[x], int(par[4 + 2 * x]), int(par[5 + 2 * x]), dead)
     st[0] = k + 1
     if not ok:
         return -1.0
@@ -219,7 +219,7 @@ def foc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
 #      13 d_max
 # st:  0 k, 1 integrator, 2 duty
 @njit(cache=True)
-def boost_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def boost_sample(par, st, t, y, bus, eq):
     """Boost inductor-current control with duty feed-forward, symmetric triangular PWM.
 
     The switch is on in an interval centred on every carrier minimum (where the
@@ -249,11 +249,11 @@ def boost_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
     ok = True
     half_on = 0.5 * d_sat * T
     if d_sat > 0.0:
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tv, g, 1)
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tv + half_on, g, 0)
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tv + T - half_on, g, 1)
+        ok &= push_edge(eq, tv, g, 1)
+        ok &= push_edge(eq, tv + half_on, g, 0)
+        ok &= push_edge(eq, tv + T - half_on, g, 1)
     else:
-        ok &= push_edge(eq_t, eq_g, eq_v, eq_cnt, tv, g, 0)
+        ok &= push_edge(eq, tv, g, 0)
     st[0] = k + 1
     if not ok:
         return -1.0
@@ -273,7 +273,7 @@ def boost_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
 # st:  0 k, 1 int_d, 2 int_q, 3..5 pending FC refs, 6 i_d_fw, 7 pending flag, 8..10 pending bat refs,
 #      11 FC power trim (added to |v_fc|)
 @njit(cache=True)
-def dual_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def dual_sample(par, st, t, y, bus, eq):
     """Open-winding dual inverter: FOC of the winding voltage, split between the inverters.
 
     Strategy (paper eqs. 4-5): the FC inverter's voltage vector is in phase with the
@@ -370,8 +370,8 @@ def dual_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
             r_b[x] = st[8 + x]
     ok = True
     for x in range(3):
-        ok &= leg_edges(eq_t, eq_g, eq_v, eq_cnt, ta, half, rising, r_f[x], int(par[5 + 2 * x]), int(par[6 + 2 * x]), dead)
-        ok &= leg_edges(eq_t, eq_g, eq_v, eq_cnt, ta, half, rising_b, r_b[x], int(par[11 + 2 * x]), int(par[12 + 2 * x]), dead)
+        ok &= leg_edges(eq, ta, half, rising, r_f[x], int(par[5 + 2 * x]), int(par[6 + 2 * x]), dead)
+        ok &= leg_edges(eq, ta, half, rising_b, r_b[x], int(par[11 + 2 * x]), int(par[12 + 2 * x]), dead)
     st[0] = k + 1
     if not ok:
         return -1.0
@@ -383,7 +383,7 @@ def dual_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
 #      5.. I_break (n_seg + 1), then E_k (n_seg), then R_k (n_seg)
 # st:  0 k
 @njit(cache=True)
-def fc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def fc_sample(par, st, t, y, bus, eq):
     """Thevenin update of the PEM stack at control rate.
 
     The circuit models the stack as a source E (this block's bus signal) behind a
@@ -413,7 +413,7 @@ def fc_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
 #      3..6 SupervisorParams.to_array() (P_rated, P_min, tau_f, dP_max), 7 initial FC reference
 # st:  0 k, 1.. supervisor state (x_lp, p_fc)
 @njit(cache=True)
-def supervisor_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def supervisor_sample(par, st, t, y, bus, eq):
     """The power-sharing supervisor of section 2B at its sampling rate, on the bus.
 
     Calls the same ``supervisor_step`` as the drive-cycle model (one implementation).
@@ -436,7 +436,7 @@ from ..control._supervisor import supervisor_step  # noqa: E402
 #      13.. times [s], then omega_m [rad/s] of the profile
 # st:  0 k, 1 theta_e, 2 omega_m, 3 t of the last sample
 @njit(cache=True)
-def speed_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def speed_sample(par, st, t, y, bus, eq):
     """Machine speed at its sampling rate: an imposed profile or a mechanical model.
 
     Profile: omega_m(t) linear between the given points (held outside them).
@@ -472,7 +472,7 @@ def speed_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
 # par: 0 f_s, 1 bus out, 2 n points, 3.. times [s], then values
 # st:  0 k
 @njit(cache=True)
-def profile_sample(par, st, t, y, bus, eq_t, eq_g, eq_v, eq_cnt):
+def profile_sample(par, st, t, y, bus, eq):
     """A bus signal following a piecewise-linear profile, updated at f_s (held between)."""
     n = int(par[2])
     bus[int(par[1])] = interp_hold(par[3:3 + n], par[3 + n:3 + 2 * n], t)

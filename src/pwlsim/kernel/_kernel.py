@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from ._blocks import block_sample
-from ._propagate import apply_coef, coef, fast_coef, input_wu, phi1_horner, phi1_real
+from ._propagate import apply_coef, cdiv, coef, fast_coef, input_wu, phi1_horner, phi1_real
 
 # ---- status codes
 ST_DONE = 0
@@ -236,7 +236,7 @@ def run_kernel(
     # settings
     h, t_end, decim, i_tol, v_tol, max_iter, max_sub, fast, rec_sub,
     # state
-    fst, ist, x, gate, theta, omega, acc, xub, eq_t, eq_g, eq_v,
+    fst, ist, x, gate, theta, omega, acc, xub, eq,
     # outputs
     rec, ev, ev_mask,
     # scratch (see scratch_sizes)
@@ -321,8 +321,7 @@ def run_kernel(
     for g in range(ngrp):
         w = omega[g]
         Rh[g] = complex(np.cos(w * 0.5 * h), np.sin(w * 0.5 * h)) if w != 0.0 else 1.0 + 0.0j
-    eq_cnt = np.zeros(1, np.int64)
-    eq_cnt[0] = ist[I_EQ_N]
+    eq[0, 0] = ist[I_EQ_N]  # edge queue: row 0 [count, -, -], rows 1..count [t, gate, value]
     eps_t = 1e-9 * h
     ci_mask = -1
     ci = -1
@@ -381,13 +380,13 @@ def run_kernel(
                 if ci < 0:
                     ist[I_MASK] = mask
                     ist[I_NEED] = mask
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     return ST_NEED_CONFIG
                 # repeated configuration: chatter
                 for s in range(nseen):
                     if seen[s] == mask:
                         fst[F_ERR_T] = t
-                        ist[I_EQ_N] = eq_cnt[0]
+                        ist[I_EQ_N] = int(eq[0, 0])
                         if short_mask >= 0:
                             # the transistors turned off to break a loop want to conduct
                             # again: a short circuit (e.g. an ideal switch onto a capacitor)
@@ -413,14 +412,14 @@ def run_kernel(
                     if newmask == mask:
                         ist[I_ERR_MASK] = mask
                         fst[F_ERR_T] = t
-                        ist[I_EQ_N] = eq_cnt[0]
+                        ist[I_EQ_N] = int(eq[0, 0])
                         return ST_ERR_SHORT
                     mask = newmask
                     continue
                 if c_flags[ci, 2] == 1:
                     ist[I_ERR_MASK] = mask
                     fst[F_ERR_T] = t
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     return ST_ERR_FALLBACK
                 # inductor-cutset constraints violated by the present state?
                 nc = c_flags[ci, 3]
@@ -470,7 +469,7 @@ def run_kernel(
                     ist[I_ERR_MASK] = mask
                     ist[I_ERR_DEV] = bad_c
                     fst[F_ERR_T] = t
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     return ST_ERR_INTERRUPT
                 if newmask != mask:
                     mask = newmask
@@ -515,7 +514,7 @@ def run_kernel(
                 ist[I_MAXITER] = it + 1
             if not converged:
                 fst[F_ERR_T] = t
-                ist[I_EQ_N] = eq_cnt[0]
+                ist[I_EQ_N] = int(eq[0, 0])
                 if short_mask >= 0:
                     ist[I_ERR_MASK] = short_mask
                     return ST_ERR_SHORT
@@ -527,7 +526,7 @@ def run_kernel(
             if changed != 0:
                 if ist[I_EV_N] + nd > ev.shape[0]:
                     ist[I_MASK] = mask
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     return ST_EV_FULL  # caller flushes; iteration result is kept
                 # configuration lookup, written out (see _lookup)
                 ci = -1
@@ -595,18 +594,18 @@ def run_kernel(
             if ci < 0:  # pragma: no cover - the iteration guarantees it
                 ci_mask = -1
                 ist[I_NEED] = ist[I_MASK]
-                ist[I_EQ_N] = eq_cnt[0]
+                ist[I_EQ_N] = int(eq[0, 0])
                 return ST_NEED_CONFIG
 
         if ist[I_INITDONE] == 0:
             ist[I_INITDONE] = 1
-            ist[I_EQ_N] = eq_cnt[0]
+            ist[I_EQ_N] = int(eq[0, 0])
             return ST_INIT
         # ------------------------------------------------ record at grid points
         if ist[I_STARTED] != 1:
             if ist[I_STARTED] != 2 or ist[I_STEP] % decim == 0 or t >= t_end - eps_t:
                 if ist[I_REC_N] >= rec.shape[0]:
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     return ST_REC_FULL
                 rn = ist[I_REC_N]
                 rec[rn, 0] = t
@@ -620,7 +619,7 @@ def run_kernel(
                 ist[I_REC_N] = rn + 1
             ist[I_STARTED] = 1
         if t >= t_end - eps_t:
-            ist[I_EQ_N] = eq_cnt[0]
+            ist[I_EQ_N] = int(eq[0, 0])
             return ST_DONE
 
         # ------------------------------------------------ discrete events due now
@@ -631,9 +630,9 @@ def run_kernel(
                 t_ev = blk_next[b]
             if blk_next[b] <= t + eps_t:
                 blk_due = True
-        for e in range(eq_cnt[0]):
-            if eq_t[e] < t_ev:
-                t_ev = eq_t[e]
+        for e in range(1, int(eq[0, 0]) + 1):
+            if eq[e, 0] < t_ev:
+                t_ev = eq[e, 0]
         if t_ev <= t + eps_t:
             ybuf_ci = -1
             # state and inputs before the changes (device quantities of the events)
@@ -650,9 +649,9 @@ def run_kernel(
             changed_any = False
             for b in range(nb):
                 while blk_next[b] <= t + eps_t:
-                    nxt = block_sample(blk_kind[b], blk_par[b], blk_st[b], t, y, bus, eq_t, eq_g, eq_v, eq_cnt)
+                    nxt = block_sample(blk_kind[b], blk_par[b], blk_st[b], t, y, bus, eq)
                     if nxt == -1.0:
-                        ist[I_EQ_N] = eq_cnt[0]
+                        ist[I_EQ_N] = int(eq[0, 0])
                         return ST_ERR_QUEUE
                     if nxt == -2.0:
                         ist[I_ERR_DEV] = b
@@ -681,20 +680,21 @@ def run_kernel(
             mask = ist[I_MASK]
             while True:
                 best = -1
-                for e in range(eq_cnt[0]):
-                    if eq_t[e] <= t + eps_t and (best < 0 or eq_t[e] < eq_t[best]):
+                for e in range(1, int(eq[0, 0]) + 1):
+                    if eq[e, 0] <= t + eps_t and (best < 0 or eq[e, 0] < eq[best, 0]):
                         best = e
                 if best < 0:
                     break
-                g = eq_g[best]
-                if gate[g] != eq_v[best]:
+                g = int(eq[best, 1])
+                v = int(eq[best, 2])
+                if gate[g] != v:
                     changed_any = True
-                gate[g] = eq_v[best]
-                last = eq_cnt[0] - 1
-                eq_t[best] = eq_t[last]
-                eq_g[best] = eq_g[last]
-                eq_v[best] = eq_v[last]
-                eq_cnt[0] = last
+                gate[g] = v
+                last = int(eq[0, 0])
+                eq[best, 0] = eq[last, 0]
+                eq[best, 1] = eq[last, 1]
+                eq[best, 2] = eq[last, 2]
+                eq[0, 0] = last - 1
             for d in range(nd):
                 if dev_kind[d] == DEV_SW:
                     if gate[dev_gate[d]] == 1:
@@ -788,7 +788,7 @@ def run_kernel(
                     if z.real * z.real + z.imag * z.imag < 0.25:
                         G[i, g] = th * e * phi1_horner(z)
                     else:
-                        G[i, g] = (R[g] - e) / (complex(0.0, w) - li)
+                        G[i, g] = cdiv(R[g] - e, complex(0.0, w) - li)
             for g in range(ngrp):
                 for i in range(n):
                     wu[g, i] = 0.0
@@ -925,7 +925,7 @@ def run_kernel(
                                 if z.real * z.real + z.imag * z.imag < 0.25:
                                     gg = s * e * phi1_horner(z)
                                 else:
-                                    gg = (R2[g] - e) / (complex(0.0, w) - li)
+                                    gg = cdiv(R2[g] - e, complex(0.0, w) - li)
                             a += gg * wgi
                         cr = work_c[i]
                         fs += cr.real * a.real - cr.imag * a.imag
@@ -1003,7 +1003,7 @@ def run_kernel(
                     ist[I_ERR_MASK] = mask
                     ist[I_ERR_DEV] = cross_dev
                     fst[F_ERR_T] = t
-                    ist[I_EQ_N] = eq_cnt[0]
+                    ist[I_EQ_N] = int(eq[0, 0])
                     # the device keeps trying to close a loop of voltage branches (an
                     # ideal switch between two capacitors): a short circuit, not chatter
                     ci2 = _lookup(hkeys, hvals, mask ^ flip)
@@ -1051,7 +1051,7 @@ def run_kernel(
         for j in range(n):
             if not np.isfinite(x1[j]):
                 fst[F_ERR_T] = t
-                ist[I_EQ_N] = eq_cnt[0]
+                ist[I_EQ_N] = int(eq[0, 0])
                 return ST_ERR_NONFINITE
             x[j] = x1[j]
         ist[I_NSUB] += 1
@@ -1060,7 +1060,7 @@ def run_kernel(
             fst[F_ERR_T] = t
             ist[I_ERR_MASK] = mask
             ist[I_ERR_DEV] = cross_dev
-            ist[I_EQ_N] = eq_cnt[0]
+            ist[I_EQ_N] = int(eq[0, 0])
             return ST_ERR_STALL
         if crossed:
             t_new = t + tau

@@ -89,6 +89,15 @@ def phi1_real(z):
 
 
 @njit(cache=True)
+def cdiv(a, b):
+    """a / b for complex b != 0 by a conj(b) / |b|^2 (numba's complex division, with its
+    overflow scaling, was 8 % of a drive-cycle run; |b| here is a rate, ~1e-3..1e9 1/s)."""
+    br, bi = b.real, b.imag
+    inv = 1.0 / (br * br + bi * bi)
+    return complex((a.real * br + a.imag * bi) * inv, (a.imag * br - a.real * bi) * inv)
+
+
+@njit(cache=True)
 def coef(lam, omega, th, E, G, R):
     """Coefficients of a sub-interval of length th (see module docstring).
 
@@ -128,7 +137,7 @@ def coef(lam, omega, th, E, G, R):
             if z.real * z.real + z.imag * z.imag < 0.25:
                 G[i, g] = th * e * phi1_horner(z)
             else:
-                G[i, g] = (R[g] - e) / (s - li)
+                G[i, g] = cdiv(R[g] - e, s - li)
 
 
 @njit(cache=True)

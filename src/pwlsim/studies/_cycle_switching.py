@@ -114,33 +114,40 @@ class _SwitchingEnergy:
 
     def __init__(self, device_names, models, t_bin, n_bins):
         self.t_bin, self.n = t_bin, n_bins
-        self.dev = []
+        # device index -> class (converter, transistor or diode); 0: not a loss device
+        self.classes = []
+        self.cls = np.zeros(len(device_names), np.int64)
         for d, name in enumerate(device_names):
             prefix = name.split(".")[0]
             if prefix in models:
-                self.dev.append((d, prefix, name.endswith(".T"), models[prefix]))
-        self.E = {(p, k): np.zeros(n_bins) for (_, p, _, _) in self.dev for k in ("T_sw", "D_rec")}
+                key = (prefix, name.endswith(".T"))
+                if key not in self.classes:
+                    self.classes.append(key)
+                self.cls[d] = 1 + self.classes.index(key)
+        self.models = models
+        self.E = {(p, k): np.zeros(n_bins) for (p, _) in self.classes for k in ("T_sw", "D_rec")}
         self.count = 0
 
     def __call__(self, ev, _cfg):
         self.count += len(ev)
+        cls = self.cls[ev[:, 1].astype(np.int64)]
         k = np.minimum((ev[:, 0] / self.t_bin).astype(np.int64), self.n - 1)
-        for d, prefix, is_T, model in self.dev:
-            sel = ev[:, 1] == d
-            if not np.any(sel):
+        for c, (prefix, is_T) in enumerate(self.classes, start=1):
+            e = ev[cls == c]
+            if not len(e):
                 continue
-            e, kk = ev[sel], k[sel]
+            model = self.models[prefix]
+            kk = k[cls == c]
+            off = e[:, 2] == 2
             if is_T:
-                on, off = e[:, 2] == 1, e[:, 2] == 2
+                on = e[:, 2] == 1
                 E = np.zeros(len(e))
                 E[on] = model.E_on(np.abs(e[on, 4]), np.abs(e[on, 5]))
                 E[off] = model.E_off(np.abs(e[off, 3]), np.abs(e[off, 6]))
                 self.E[(prefix, "T_sw")] += np.bincount(kk, weights=E, minlength=self.n)
             else:
-                off = e[:, 2] == 2
-                E = np.zeros(len(e))
-                E[off] = model.E_rr(np.abs(e[off, 3]), np.abs(e[off, 6]))
-                self.E[(prefix, "D_rec")] += np.bincount(kk, weights=E, minlength=self.n)
+                E = model.E_rr(np.abs(e[off, 3]), np.abs(e[off, 6]))
+                self.E[(prefix, "D_rec")] += np.bincount(kk[off], weights=E, minlength=self.n)
 
 
 def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, progress=False):

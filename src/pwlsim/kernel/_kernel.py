@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from ._blocks import block_sample
-from ._propagate import apply_coef, cdiv, coef, fast_coef, input_wu, phi1_horner, phi1_real
+from ._propagate import apply_coef, cdiv, cmul, coef, fast_coef, input_wu, phi1_horner, phi1_real, rmul
 
 # ---- status codes
 ST_DONE = 0
@@ -353,7 +353,7 @@ def run_kernel(
             elif kind == 1:
                 U[k] = in_value[k]
             elif kind == 2 or kind == 4:
-                U[k] = in_c[k] * eth[in_group[k]]
+                U[k] = cmul(in_c[k], eth[in_group[k]])
             else:
                 U[k] = bus[in_signal[k]]
             u0[k] = U[k].real
@@ -744,10 +744,11 @@ def run_kernel(
                     a += gk.real * U[k].real - gk.imag * U[k].imag
                 xm[i] = a
             for k in range(m):
-                v = U[k] * Rh[in_group[k]]
+                rg = Rh[in_group[k]]
+                v = cmul(U[k], rg)
                 Uh[k] = v
                 um[k] = v.real
-                u1[k] = (v * Rh[in_group[k]]).real
+                u1[k] = v.real * rg.real - v.imag * rg.imag
             for i in range(n):
                 a = 0.0
                 for j in range(n):
@@ -771,7 +772,7 @@ def run_kernel(
                     e = complex(er, 0.0)
                 else:
                     er = 0.0
-                    e = np.exp(li * th)
+                    e = np.exp(rmul(th, li))
                 E[i] = e
                 for g in range(ngrp):
                     w = omega[g]
@@ -784,37 +785,42 @@ def run_kernel(
                         else:
                             G[i, g] = (1.0 - er) / (-li.real)
                         continue
-                    z = (complex(0.0, w) - li) * th
+                    z = complex(-li.real * th, (w - li.imag) * th)
                     if z.real * z.real + z.imag * z.imag < 0.25:
-                        G[i, g] = th * e * phi1_horner(z)
+                        G[i, g] = rmul(th, cmul(e, phi1_horner(z)))
                     else:
-                        G[i, g] = cdiv(R[g] - e, complex(0.0, w) - li)
+                        G[i, g] = cdiv(R[g] - e, complex(-li.real, w - li.imag))
             for g in range(ngrp):
                 for i in range(n):
                     wu[g, i] = 0.0
             for k in range(m):
                 uk = U[k]
-                v = uk * R[in_group[k]]
+                rg = R[in_group[k]]
+                v = cmul(uk, rg)
                 Uh[k] = v
                 um[k] = v.real
-                u1[k] = (v * R[in_group[k]]).real
+                u1[k] = v.real * rg.real - v.imag * rg.imag
                 if uk == 0.0:
                     continue
                 g = in_group[k]
                 for i in range(n):
-                    wu[g, i] += c_W[ci, i, k] * uk
+                    wu[g, i] += cmul(c_W[ci, i, k], uk)
             for half in range(2):
                 # half 0: x -> xm; half 1: xm -> x1 with the inputs advanced by R
                 for i in range(n):
-                    a = 0.0j
+                    ar = 0.0
+                    ai = 0.0
                     for j in range(n):
-                        a += c_Vinv[ci, i, j] * (x[j] if half == 0 else xm[j])
-                    a *= E[i]
+                        vij = c_Vinv[ci, i, j]
+                        xj = x[j] if half == 0 else xm[j]
+                        ar += vij.real * xj
+                        ai += vij.imag * xj
+                    a = cmul(complex(ar, ai), E[i])
                     for g in range(ngrp):
                         wgi = wu[g, i]
                         if wgi == 0.0:
                             continue
-                        a += G[i, g] * (wgi if half == 0 else wgi * R[g])
+                        a += cmul(G[i, g], wgi if half == 0 else cmul(wgi, R[g]))
                     work_c[i] = a
                 for i in range(n):
                     a = 0.0
@@ -880,13 +886,16 @@ def run_kernel(
                 nx = c_sn[ci, row, 0]
                 nu = c_sn[ci, row, 1]
                 for i in range(n):
-                    a = 0.0j
+                    ar = 0.0
+                    ai = 0.0
                     for j in range(n):
-                        a += c_Vinv[ci, i, j] * x[j]
-                    E2[i] = a
+                        vij = c_Vinv[ci, i, j]
+                        ar += vij.real * x[j]
+                        ai += vij.imag * x[j]
+                    E2[i] = complex(ar, ai)
                     b = 0.0j
                     for q in range(nx):
-                        b += c_sv[ci, row, q] * c_V[ci, c_si[ci, row, q], i]
+                        b += rmul(c_sv[ci, row, q], c_V[ci, c_si[ci, row, q], i])
                     work_c[i] = b
                 sroot = hi
                 for _ in range(60):
@@ -905,8 +914,8 @@ def run_kernel(
                             e = complex(er, 0.0)
                         else:
                             er = 0.0
-                            e = np.exp(li * s)
-                        a = e * E2[i]
+                            e = np.exp(rmul(s, li))
+                        a = cmul(e, E2[i])
                         for g in range(ngrp):
                             wgi = wu[g, i]
                             if wgi == 0.0:
@@ -921,17 +930,18 @@ def run_kernel(
                                 else:
                                     gg = complex((1.0 - er) / (-li.real), 0.0)
                             else:
-                                z = (complex(0.0, w) - li) * s
+                                z = complex(-li.real * s, (w - li.imag) * s)
                                 if z.real * z.real + z.imag * z.imag < 0.25:
-                                    gg = s * e * phi1_horner(z)
+                                    gg = rmul(s, cmul(e, phi1_horner(z)))
                                 else:
-                                    gg = cdiv(R2[g] - e, complex(0.0, w) - li)
-                            a += gg * wgi
+                                    gg = cdiv(R2[g] - e, complex(-li.real, w - li.imag))
+                            a += cmul(gg, wgi)
                         cr = work_c[i]
                         fs += cr.real * a.real - cr.imag * a.imag
                     for q in range(nx, nx + nu):
                         k = c_si[ci, row, q]
-                        fs += c_sv[ci, row, q] * (U[k] * R2[in_group[k]]).real
+                        rg = R2[in_group[k]]
+                        fs += c_sv[ci, row, q] * (U[k].real * rg.real - U[k].imag * rg.imag)
                     if sgn < 0.0:
                         fs = -fs
                     if fs > 0.0:

@@ -62,10 +62,12 @@ def phi1_horner(z):
         K = 9
     else:
         K = 14
-    p = 1.0 + 0.0j
+    zr, zi = z.real, z.imag
+    pr, pi = 1.0, 0.0
     for k in range(K - 1, -1, -1):
-        p = 1.0 + (z * p) * _RECIP2[k]
-    return p
+        c = _RECIP2[k]
+        pr, pi = 1.0 + (zr * pr - zi * pi) * c, (zr * pi + zi * pr) * c
+    return complex(pr, pi)
 
 
 @njit(cache=True)
@@ -86,6 +88,19 @@ def phi1_real(z):
     for k in range(K - 1, -1, -1):
         p = 1.0 + (z * p) * _RECIP2[k]
     return p
+
+
+@njit(cache=True)
+def cmul(a, b):
+    """a b for complex a, b without numba's NaN-recovery branches (CPython's algorithm:
+    ~12 % of a drive-cycle run); the operands here are finite."""
+    return complex(a.real * b.real - a.imag * b.imag, a.real * b.imag + a.imag * b.real)
+
+
+@njit(cache=True)
+def rmul(r, a):
+    """r a for real r and complex a (numba promotes r to complex and multiplies fully)."""
+    return complex(r * a.real, r * a.imag)
 
 
 @njit(cache=True)

@@ -74,7 +74,7 @@ def _timed_config_cache():
     S._ConfigCache.add = add
 
 
-def _simulate(case, t_end, dt, decimation=1, probes=None):
+def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True):
     from pwlsim import simulate
 
     _timed_config_cache()
@@ -84,7 +84,8 @@ def _simulate(case, t_end, dt, decimation=1, probes=None):
     c, ctl, pr, x0, f1 = C.build(fam, **kw)
     pr = probes or pr
     t0 = time.perf_counter()
-    r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=pr, x0=x0, decimation=decimation)
+    r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=pr, x0=x0, decimation=decimation,
+                 settings=None if integrals else {"integrals": False})
     return r, time.perf_counter() - t0, f1
 
 
@@ -144,19 +145,22 @@ def task_pwlsim(a):
 
     t_imp = time.perf_counter() - t_imp
     load0 = os.getloadavg()[0]
-    r, cold, f1 = _simulate(case, t_end, dt)
+    integ = a.get("integrals", True)
+    r, cold, f1 = _simulate(case, t_end, dt, integrals=integ)
     walls, kern, cpus, builds = [], [], [], []
     for _ in range(rep):
         c0 = time.process_time()
-        r, w, f1 = _simulate(case, t_end, dt)
+        r, w, f1 = _simulate(case, t_end, dt, integrals=integ)
         cpus.append(time.process_time() - c0)
         walls.append(w)
         builds.append(_BUILD[0])
         kern.append(r.stats["wall_time_s"] - _BUILD[0])
     wall = statistics.median(walls)
     st = dict(r.stats)
-    row = _row(case, "pwlsim", f"dt={dt:g} s, t_end={t_end:g} s, median of {rep} (after 1 warm-up), "
-               "simulate() wall incl. configuration build and result assembly", t_end, wall, st,
+    row = _row(case, "pwlsim" if integ else "pwlsim (integrals off)",
+               f"dt={dt:g} s, t_end={t_end:g} s, median of {rep} (after 1 warm-up), "
+               "simulate() wall incl. configuration build and result assembly"
+               + ("" if integ else "; conduction integrals off (waveforms only)"), t_end, wall, st,
                cold_wall_s=cold, import_s=t_imp, walls_s=walls,
                kernel_wall_s=statistics.median(kern), kernel_wall_min_s=min(kern),
                config_build_s=statistics.median(builds), configs_built=_BUILD[1],

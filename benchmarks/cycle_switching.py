@@ -7,6 +7,7 @@ prints one JSON row (wall time, peak RSS, eq. (19) efficiency beside the analyti
 import argparse
 import json
 import resource
+import time
 
 from pwlsim.scenario import load_scenario
 from pwlsim.studies import run_cycle
@@ -21,6 +22,9 @@ def main():
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     sc = load_scenario()
+    t0 = time.perf_counter()
+    run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=0.2)  # JIT warm-up (numba cache load or compile)
+    warm = time.perf_counter() - t0
     o = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end)
     o.pop("_series")
     analytic = run_cycle(sc, a.cycle).efficiency("conventional")
@@ -28,7 +32,7 @@ def main():
                                                          "losses": "extracted (event sink, integrals)",
                                                          "whole_cycle": a.t_end is None},
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
-           "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
            "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"], "detail": o}
     text = json.dumps(row, indent=1, default=float)
     print(text)

@@ -199,6 +199,12 @@ def main(argv=None):
         log(f"R1 pwlsim dt={dt:g}")
         R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1")})
 
+    # ---- R1 as a waveform run: conduction integrals off (no losses, no energy audit)
+    for dt in ([1e-6] if quick else [1e-6, 1e-5, 5e-5]):
+        log(f"R1 pwlsim dt={dt:g}, integrals off")
+        R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
+                 "integrals": False})
+
     # ---- the same with the default (multi-threaded) OpenBLAS
     if not args.default_blas_threads and not quick:
         log("R1 dt=1e-6 and warm start with default BLAS threads")
@@ -411,13 +417,19 @@ def summarise(rows):
         ok_acc = (r1["i1_rel_err"] is not None and r1["i1_rel_err"] <= TARGETS["i1_rel_err"]
                   and r1["ripple_rel_err"] <= TARGETS["ripple_rel_err"])
         s["target_R1_30x_realtime_at_accuracy"] = bool(ok_acc and r1["sim_s_per_wall_s"] >= TARGETS["R1_sim_s_per_wall_s"])
-        # best speed of any pwlsim step that meets the accuracy target
-        ok = [r for r in rows if r.get("case") == "R1" and r.get("tool") == "pwlsim" and r.get("i1_rel_err") is not None
-              and r["i1_rel_err"] <= TARGETS["i1_rel_err"] and r["ripple_rel_err"] <= TARGETS["ripple_rel_err"]]
-        if ok:
-            b = max(ok, key=lambda r: r["sim_s_per_wall_s"])
-            s["R1_best_sim_s_per_wall_s_at_accuracy"] = b["sim_s_per_wall_s"]
-            s["R1_best_dt_at_accuracy"] = b["dt"]
+        # best speed of any pwlsim step that meets the accuracy target: (a) the simulation error
+        # (samples vs the reference at the same instants), (b) the metrics computed from the run's
+        # own record (simulation + sampling error: what a user gets from that step's samples)
+        for key, f1, f2 in (("", "i1_rel_err", "ripple_rel_err"),
+                            ("_own_samples", "i1_rel_err_dense", "ripple_rel_err_dense")):
+            ok = [r for r in rows if r.get("case") == "R1" and r.get("sim_s") == 0.1
+                  and r.get("tool") in ("pwlsim", "pwlsim (integrals off)") and r.get(f1) is not None
+                  and r[f1] <= TARGETS["i1_rel_err"] and r[f2] <= TARGETS["ripple_rel_err"]]
+            if ok:
+                b = max(ok, key=lambda r: r["sim_s_per_wall_s"])
+                s[f"R1_best_sim_s_per_wall_s_at_accuracy{key}"] = b["sim_s_per_wall_s"]
+                s[f"R1_best_dt_at_accuracy{key}"] = b["dt"]
+                s[f"R1_best_tool_at_accuracy{key}"] = b["tool"]
     w = _pick(rows, "R1", "pwlsim-warm-start")
     if w:
         s["warm_start_s"] = w["wall_s"]

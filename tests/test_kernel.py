@@ -435,3 +435,15 @@ def test_event_sink_receives_every_event_in_order_and_keeps_none():
     assert len(b.events) == 0 and np.array_equal(b.signals, a.signals) and np.array_equal(b.integrals, a.integrals)
     with pytest.raises(PwlsimError, match="event_sink"):
         simulate(c, event_sink=3, **kw)
+
+
+def test_integrals_off_gives_the_same_waveforms_and_says_so():
+    c = buck(R_L=0.01)
+    kw = dict(t_end=2e-3, dt=1e-6, controls=[PWM("g", 20e3, 0.45)], probes=["V(out)", "I(L1)"])
+    a = simulate(c, **kw)
+    b = simulate(c, settings={"integrals": False}, **kw)
+    assert np.array_equal(a.signals, b.signals) and np.array_equal(a.events, b.events)
+    assert b.integrals.shape == (len(b.t), 0) and b.integral_names == []
+    assert b.energy["computed"] is False and a.energy["relative_residual"] == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(PwlsimError, match="integrals"):
+        simulate(c, settings={"integrals": 1}, **kw)

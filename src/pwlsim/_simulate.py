@@ -62,6 +62,12 @@ class SimSettings:
         breakpoint of the piecewise-smooth waveforms, so a step much coarser than
         the ripple (e.g. a carrier half period) still gives exact-breakpoint
         samples for ripple and RMS measurements. ``t`` is then non-uniform.
+    integrals : bool
+        Accumulate the conduction integrals (∫i, ∫i² of every device, ∫i² of every
+        resistance, source energy) -- needed by the loss extraction and the energy
+        audit. ``False`` skips them (about 45 % of the kernel time of a waveform
+        run such as issue 7's R1); ``Result.integrals`` is then empty and
+        ``Result.energy`` says the audit was not computed.
     """
 
     dt: float
@@ -74,6 +80,7 @@ class SimSettings:
     max_substeps: int = 0
     fast_path: bool = True
     record_substeps: bool = False
+    integrals: bool = True
 
     def __post_init__(self):
         for p in ("dt", "t_end", "i_tol", "v_tol"):
@@ -90,7 +97,7 @@ class SimSettings:
             v = getattr(self, p)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"simulation setting {p} must be an integer >= {lo}, got {v!r}")
-        for p in ("fast_path", "record_substeps"):
+        for p in ("fast_path", "record_substeps", "integrals"):
             v = getattr(self, p)
             if not isinstance(v, (bool, np.bool_)):
                 raise ParameterError(f"simulation setting {p} must be True or False, got {v!r}")
@@ -308,7 +315,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         (e.g. switching losses accumulated per chunk over a drive cycle).
     settings : dict, optional
         Further :class:`SimSettings` fields (``i_tol``, ``v_tol``, ``max_iter``,
-        ``buffer``, ``max_substeps``, ``fast_path``, ``record_substeps``).
+        ``buffer``, ``max_substeps``, ``fast_path``, ``record_substeps``, ``integrals``).
 
     Returns
     -------
@@ -326,7 +333,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     if event_sink is not None and not callable(event_sink):
         raise ParameterError(f"simulate(): event_sink must be callable, got {event_sink!r}")
     settings = dict(settings or {})
-    allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps"}
+    allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps", "integrals"}
     if set(settings) - allowed:
         raise ParameterError(f"simulate(): unknown setting(s) {sorted(set(settings) - allowed)} (allowed: {sorted(allowed)})")
     st = SimSettings(dt=dt, t_end=t_end, decimation=decimation, **settings)
@@ -393,7 +400,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     theta = np.zeros(len(omega))
 
     # ---- integrals and records
-    ch = _integral_channels(ss)
+    ch = _integral_channels(ss) if st.integrals else []
     int_kind = np.array([c[0] for c in ch], np.int64)
     int_row = np.array([c[1] for c in ch], np.int64)
     int_in = np.array([c[2] for c in ch], np.int64)
@@ -500,7 +507,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         x_end = x.copy()
         if x_init is None:
             x_init = x_end
-        energy = _energy_audit(ss, net, int_names, acc, x_init, x_end)
+        if st.integrals:
+            energy = _energy_audit(ss, net, int_names, acc, x_init, x_end)
+        else:
+            energy = {"computed": False, "reason": "simulate(settings={'integrals': False})"}
         stats = {
             "steps": int(ist[K.I_NSTEPS]),
             "substeps": int(ist[K.I_NSUB]),

@@ -50,3 +50,21 @@ def test_references_and_validation(sc):
     assert np.allclose(1.5 * m.p * m.psi_m * i_q[moving], T[moving], rtol=1e-9, atol=1e-9)
     with pytest.raises(PwlsimError, match="t_end"):
         run_cycle_switching(sc, "highway", t_end=1e6)
+
+
+def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
+    import json
+
+    from pwlsim.cli import main
+
+    out = tmp_path / "cs"
+    assert main(["cycle-switching", "highway", "--t-end", "1.0", "--out", str(out)]) == 0
+    res = json.loads((out / "cycle_switching_highway.json").read_text())
+    assert res["t_end_s"] == pytest.approx(1.0) and res["system"] == "conventional"
+    assert "analytic tier (whole cycle)" in capsys.readouterr().out
+    assert main(["cycle-switching", "highway", "--t-end", "99999", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "t_end" in err[0]
+    with pytest.raises(SystemExit) as e:
+        main(["cycle-switching", "moon"])
+    assert e.value.code == 2

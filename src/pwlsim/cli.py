@@ -252,7 +252,7 @@ def _cmd_cycle_switching(a):
     else:
         print(f"cycle-switching {a.cycle} -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
-              f"{100 * res['eta_analytic_tier']:.2f} % analytic tier")
+              f"{100 * res['eta_analytic_tier']:.2f} % analytic tier (whole cycle)")
     return 0
 
 

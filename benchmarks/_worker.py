@@ -330,7 +330,7 @@ def task_profile(a):
             break
     i = cache.count - 1
     lam, V, Vi, W = cache.lam[i], cache.V[i], cache.Vinv[i], cache.W[i]
-    Cc, Dc = cache.C[i], cache.D[i]
+    Cc, Dc = cfg.C, cfg.D  # dense rows of the configuration (the kernel uses the sparse form)
     n, m = ss.n, ss.m
     ngrp = len(ss.group_omega)
     in_group = np.array([d["group"] for d in ss.inputs], np.int64)

@@ -447,3 +447,17 @@ def test_integrals_off_gives_the_same_waveforms_and_says_so():
     assert b.energy["computed"] is False and a.energy["relative_residual"] == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(PwlsimError, match="integrals"):
         simulate(c, settings={"integrals": 1}, **kw)
+
+
+def test_integrals_off_and_no_probes_stream_to_hdf5(tmp_path):
+    from pwlsim import load_result
+
+    c = buck(R_L=0.01)
+    for name, kw in (("noint", dict(probes=["V(out)"], settings={"integrals": False})), ("noprobe", dict(probes=[]))):
+        path = tmp_path / f"{name}.h5"
+        r = simulate(c, t_end=1e-3, dt=1e-6, controls=[PWM("g", 20e3, 0.45)], out=path, **kw)
+        back = load_result(path)
+        assert np.array_equal(back.t, r.t) and np.array_equal(back.events, r.events)
+        assert back.integrals.shape == r.integrals.shape and back.signals.shape == r.signals.shape
+        r.save(tmp_path / f"{name}_saved.h5")
+        assert not list(tmp_path.glob("*.tmp-*"))

@@ -99,3 +99,25 @@ def test_long_profiles_interpolate_like_numpy():
     vs = rng.normal(size=2000)
     for t in np.concatenate((rng.uniform(ts[0] - 5, ts[-1] + 5, 3000), ts[:50], [ts[0], ts[-1]])):
         assert interp(ts, vs, t) == pytest.approx(float(np.interp(t, ts, vs)), abs=1e-12)
+
+
+def test_pulse_inhibit_at_standstill_then_restart():
+    """FOC(pulse_inhibit=True): no switching while the machine stands still with zero
+    references; tracking after the start is that of the uninhibited controller."""
+    from pwlsim.control import SignalProfile
+
+    out = {}
+    for inhibit in (False, True):
+        M = PMSM("M", ("a", "b", "c"), MOTOR, 0.0, speed_signal="M.w_e")
+        ctl = [SpeedProfile(M, (0.0, 0.01, 0.03), (0.0, 0.0, 600.0)),
+               SignalProfile("iq_ref", (0.0, 0.01, 0.0101, 0.03), (0.0, 0.0, 80.0, 80.0)),
+               FOC("inv", M, 0.0, 0.0, 20e3, 800.0, i_q_ref_signal="iq_ref", pulse_inhibit=inhibit)]
+        out[inhibit] = simulate(_drive(M), t_end=0.03, dt=1e-6, decimation=10, probes=[], controls=ctl)
+    r0, r1 = out[False], out[True]
+    assert np.sum(r0.events[:, 0] < 0.0099) > 1000  # the plain controller switches at standstill
+    assert np.sum(r1.events[:, 0] < 0.0099) == 0  # inhibited: every gate stays off
+    late = r1.t > 0.02
+    assert np.mean(r1["bus:inv.i_q"][late]) == pytest.approx(80.0, rel=1e-2)
+    assert np.mean(r1["bus:inv.i_q"][late]) == pytest.approx(np.mean(r0["bus:inv.i_q"][late]), rel=2e-3)
+    with pytest.raises(ParameterError, match="pulse_inhibit"):
+        FOC("inv", PMSM("M", ("a", "b", "c"), MOTOR, 0.0), 0.0, 0.0, 20e3, 800.0, pulse_inhibit=1)

@@ -36,7 +36,7 @@ def test_energy_bookkeeping_closes(hwy6):
     # in the windings at 6 s, the DC-link capacitor starts at its operating voltage)
     lhs = e["fc_source"] + e["battery_source"]
     resistive = e["copper"] + e["boost_inductor"] + e["dc_link_esr"] + e["stack_series_R"]
-    assert lhs == pytest.approx(e["mechanical"] + resistive, rel=2e-3)
+    assert lhs == pytest.approx(e["mechanical"] + resistive, rel=5e-4)
     assert 0.5 < hwy6["eta_eq19"]["eta"] < 1.0
     assert hwy6["events"] == hwy6["stats"]["events"] > 100000
 
@@ -50,6 +50,8 @@ def test_references_and_validation(sc):
     assert np.allclose(1.5 * m.p * m.psi_m * i_q[moving], T[moving], rtol=1e-9, atol=1e-9)
     with pytest.raises(PwlsimError, match="t_end"):
         run_cycle_switching(sc, "highway", t_end=1e6)
+    with pytest.raises(PwlsimError, match="bin"):
+        run_cycle_switching(sc, "highway", t_end=0.01)
 
 
 def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):

@@ -69,7 +69,7 @@ def test_bad_zero_sequence_option():
 
 def test_natural_crossing_newton_agrees_with_the_bracketing_solver():
     """The natural-sampling edge solver (safeguarded Newton) against plain bisection."""
-    from pwlsim.kernel._blocks import _natural_crossing, _ref_sine
+    from pwlsim.kernel._blocks import _natural_crossing
 
     rng = np.random.default_rng(3)
     n_found = 0
@@ -78,11 +78,13 @@ def test_natural_crossing_newton_agrees_with_the_bracketing_solver():
         th, ph = rng.uniform(-np.pi, np.pi), int(rng.integers(0, 3))
         ta = float(rng.integers(0, 40000)) * 25e-6
         tb, rising = ta + 25e-6, bool(rng.integers(0, 2))
-        tx = _natural_crossing(m, w, th, False, ph, ta, tb, rising)
+        zs = bool(rng.integers(0, 2))  # with min-max zero sequence: the bracketing (Illinois) path
+        tx = _natural_crossing(m, w, th, zs, ph, ta, tb, rising)
 
         def f(t):
             c = -1 + 2 * (t - ta) / 25e-6 if rising else 1 - 2 * (t - ta) / 25e-6
-            return _ref_sine(m, w, th, False, ph, t) - c
+            r = [m * np.cos(w * t + th - k * 2 * np.pi / 3) for k in range(3)]  # independent of _ref_sine
+            return r[ph] - (0.5 * (max(r) + min(r)) if zs else 0.0) - c
 
         if (f(ta) > 0) == (f(tb) > 0):
             assert tx == -np.inf

@@ -43,7 +43,9 @@ class SimSettings:
     max_iter : int
         Bound of the consistency iteration at one instant.
     buffer : int
-        Rows of the in-kernel probe and event buffers before they are flushed.
+        Rows of the in-kernel probe and event buffers before they are flushed. A
+        run kept in memory without ``out`` whose whole record fits in 64 MB gets
+        one record buffer for the whole run instead (no flushes, no copies).
     max_substeps : int
         Bound on the sub-steps (intervals between discrete instants: gate edges,
         sampling instants, located crossings) inside one fixed step; exceeding it
@@ -146,8 +148,6 @@ class _ConfigCache:
         self.V = np.zeros((cap, n, n), np.complex128)
         self.Vinv = np.zeros((cap, n, n), np.complex128)
         self.W = np.zeros((cap, n, m), np.complex128)
-        self.C = np.zeros((cap, no, n))
-        self.D = np.zeros((cap, no, m))
         # the output rows in sparse form for the kernel: per row the counts of
         # nonzero state and input coefficients, their indices and values
         self.sn = np.zeros((cap, no, 2), np.int64)
@@ -189,7 +189,7 @@ class _ConfigCache:
         self.flags[i, 4:4 + nc] = [int(not np.any(cfg.Kx[c] != 0.0)) for c in range(nc)]
         self.loop[i] = cfg.loop_mask
         self.lam[i], self.V[i], self.Vinv[i], self.W[i] = cfg.lam, cfg.V, cfg.Vinv, cfg.W
-        self.C[i], self.D[i], self.P[i] = cfg.C, cfg.D, cfg.P
+        self.P[i] = cfg.P
         self.sn[i], self.si[i], self.sv[i] = _sparse_rows(cfg)
         self.Kx[i, :nc], self.Ku[i, :nc], self.cand[i, :nc] = cfg.Kx, cfg.Ku, cfg.cand
         self._fast_lists(i, mask, cfg)
@@ -413,7 +413,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     if not st.record_substeps:
         # a short run needs fewer rows than the buffer: do not allocate (and zero) them
         n_rows = int(st.t_end / (st.dt * st.decimation)) + 16
-        if not keep or out is not None or n_rows * (nsig + len(ch)) > 2**25:
+        if not keep or out is not None or n_rows * (nsig + len(ch)) > 2**23:
             n_rows = min(nbuf, n_rows)
     rec = np.empty((n_rows, nsig + len(ch)))
     nev = max(nbuf, 2 * nd + 16)  # the kernel needs room for one instant's events (nd)

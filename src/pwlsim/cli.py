@@ -238,10 +238,15 @@ def _cmd_cycle_switching(a):
     from .studies._cycle_switching import run_cycle_switching
 
     sc = load_scenario(a.scenario)
+    try:  # the output directory first: the run takes minutes
+        os.makedirs(a.out, exist_ok=True)
+    except OSError as exc:
+        raise PwlsimError(f"cannot create the output directory {a.out!r}: {exc}") from None
+    if not os.access(a.out, os.W_OK):
+        raise PwlsimError(f"the output directory {a.out!r} is not writable")
     res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty())
     res.pop("_series")
     res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency("conventional")["eta"]
-    os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, f"cycle_switching_{a.cycle}.json")
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w") as f:

@@ -114,6 +114,13 @@ class ResultWriter:
             self.f = h5py.File(self.tmp, "w")
         except OSError as exc:
             raise ResultFileError(f"cannot write {self.path!r}: {exc}") from None
+        try:
+            self._layout(meta, signal_names, integral_names, device_names)
+        except BaseException:
+            self.abort()
+            raise
+
+    def _layout(self, meta, signal_names, integral_names, device_names):
         f = self.f
         f.attrs["format"] = FORMAT
         f.attrs["meta"] = json.dumps(meta, default=_json_default)
@@ -124,10 +131,14 @@ class ResultWriter:
         kw = dict(compression="gzip", compression_opts=4, shuffle=True)
         f.create_dataset("t", shape=(0,), maxshape=(None,), dtype="f8", chunks=(16384,), **kw)
         f["t"].attrs["unit"] = "s"
-        f.create_dataset("signals", shape=(0, ns), maxshape=(None, ns), dtype="f8", chunks=(4096, max(ns, 1)), **kw)
+        # (a zero-width record -- no probes, or integrals off -- keeps a chunk width of 1:
+        # HDF5 chunks cannot be empty and may not exceed the maximum shape)
+        f.create_dataset("signals", shape=(0, ns), maxshape=(None, max(ns, 1)), dtype="f8", chunks=(4096, max(ns, 1)),
+                         **kw)
         f["signals"].attrs["names"] = json.dumps(list(signal_names))
         f["signals"].attrs["units"] = json.dumps([_unit(s) for s in signal_names])
-        f.create_dataset("integrals", shape=(0, ni), maxshape=(None, ni), dtype="f8", chunks=(4096, max(ni, 1)), **kw)
+        f.create_dataset("integrals", shape=(0, ni), maxshape=(None, max(ni, 1)), dtype="f8", chunks=(4096, max(ni, 1)),
+                         **kw)
         f["integrals"].attrs["names"] = json.dumps(list(integral_names))
         f.create_dataset("events", shape=(0, 7), maxshape=(None, 7), dtype="f8", chunks=(8192, 7), **kw)
         f["events"].attrs["columns"] = json.dumps(EVENT_COLUMNS)

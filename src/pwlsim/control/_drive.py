@@ -143,10 +143,13 @@ class FOC(ControlBlock):
     zero_sequence: str = "none"
     i_q_ref_signal: str = ""
     i_d_ref_signal: str = ""
+    pulse_inhibit: bool = False
 
     def __post_init__(self):
         if self.zero_sequence not in _ZERO_SEQ:
             raise ParameterError(f"FOC: zero_sequence must be one of {list(_ZERO_SEQ)}, got {self.zero_sequence!r}")
+        if not isinstance(self.pulse_inhibit, (bool, np.bool_)):
+            raise ParameterError(f"FOC: pulse_inhibit must be True or False, got {self.pulse_inhibit!r}")
         _num("FOC", "f_c", self.f_c, 0.0, None, lo_open=True)
         _num("FOC", "u_dc", self.u_dc, 0.0, None, lo_open=True)
         _num("FOC", "i_d_ref", self.i_d_ref)
@@ -177,8 +180,8 @@ class FOC(ControlBlock):
                *_motor_group(self.machine, alpha, self.i_d_ref, self.i_q_ref), float(self.delay), self.m_max, self.k_fw,
                _bus(bus, f"{n}.i_d"), _bus(bus, f"{n}.i_q"), _bus(bus, f"{n}.v_d"), _bus(bus, f"{n}.v_q"),
                _bus(bus, f"{n}.P_e"), _ZERO_SEQ[self.zero_sequence], *_speed_bus(bus, self.machine),
-               *_ref_bus(bus, self.i_q_ref_signal, self.i_d_ref_signal)]
-        return BLK_FOC, np.array(par, float), 8, tc0
+               *_ref_bus(bus, self.i_q_ref_signal, self.i_d_ref_signal), float(self.pulse_inhibit)]
+        return BLK_FOC, np.array(par, float), 9, tc0
 
 
 @dataclass(frozen=True)

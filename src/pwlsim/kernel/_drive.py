@@ -118,8 +118,9 @@ def _set_bus(bus, idx, value):
 #      27 delay, 28 m_max, 29 k_fw (field weakening integrator gain [A/(V s)], 0 off),
 #      30 bus i_d, 31 bus i_q, 32 bus v_d, 33 bus v_q, 34 bus P_e, 35 zero-sequence (0 none, 1 min-max),
 #      36..38 bus (omega_e, theta, t) of a speed block (-1: constant speed),
-#      39, 40 bus i_q_ref, i_d_ref (-1: the constants 26, 25)
-# st:  0 k, 1 int_d, 2 int_q, 3..5 pending refs, 6 i_d_fw, 7 pending flag
+#      39, 40 bus i_q_ref, i_d_ref (-1: the constants 26, 25), 41 pulse inhibit (1: gates off at
+#      standstill with zero current references)
+# st:  0 k, 1 int_d, 2 int_q, 3..5 pending refs, 6 i_d_fw, 7 pending flag, 8 inhibited
 @njit(cache=True)
 def _foc_voltage(par, st, bus, i_d, i_q, u_dc, Ts, omega, o_base, o_ref):
     """dq current PI with decoupling, voltage limit and conditional integration.
@@ -163,6 +164,33 @@ def foc_sample(par, st, t, y, bus, eq):
     rising = (int(k) % 2) == 0
     r = np.zeros(3)
     sample_now = mode == 2 or rising
+    if sample_now and par.shape[0] > 41 and par[41] > 0.0:
+        # pulse inhibit: at standstill with zero current references every gate is off
+        # (a drive's pulse block); the controller restarts from zero state
+        omega, theta = _rotor(par, bus, 15, 36, ta)
+        iqr = bus[int(par[39])] if par[39] >= 0 else par[26]
+        idr = bus[int(par[40])] if par[40] >= 0 else par[25]
+        if omega == 0.0 and iqr == 0.0 and idr == 0.0:
+            ok = True
+            if st[8] == 0.0:
+                for x in range(3):
+                    ok &= push_edge(eq, ta, int(par[4 + 2 * x]), 0)
+                    ok &= push_edge(eq, ta, int(par[5 + 2 * x]), 0)
+            for j in (1, 2, 3, 4, 5, 6, 7):
+                st[j] = 0.0
+            st[8] = 1.0
+            i_d, i_q = park(theta, y[int(par[10])], y[int(par[11])], y[int(par[12])])
+            _set_bus(bus, par[30], i_d)
+            _set_bus(bus, par[31], i_q)
+            _set_bus(bus, par[32], 0.0)
+            _set_bus(bus, par[33], 0.0)
+            _set_bus(bus, par[34], 0.0)
+            st[0] = k + 1
+            return ta + half if ok else -1.0
+        st[8] = 0.0
+    elif st[8] == 1.0:
+        st[0] = k + 1  # inhibited: gates stay off until the next sample
+        return ta + half
     if sample_now:
         Ts = half if mode == 2 else 2.0 * half
         omega, theta = _rotor(par, bus, 15, 36, ta)

@@ -10,6 +10,8 @@ The whole EPA schedule is simulated by the PWL kernel with every switching event
   under the DC-link voltage limit (i_d = 0 below base speed, field weakening
   above: :func:`~pwlsim.machines.steady_state_point`, the analytic tier's plan),
   as :class:`~pwlsim.control.SignalProfile` signals read by the FOC;
+* the inverter's pulses are inhibited while the vehicle stands still with zero
+  torque (``pulse_inhibit``);
 * the in-kernel supervisor filters the FOC's motor power estimate into the FC
   power reference (the analytic tier's ``supervisor_step``), which the boost
   current controller follows; the battery takes the rest (and the regenerated
@@ -22,7 +24,9 @@ simulated currents, voltages and switching events and added as in the analytic
 tier (``P_dc = P_ac + P_loss``). Losses come from the run itself: conduction from the kernel's exact integrals,
 switching and recovery energies from the event record, accumulated per chunk
 (:func:`~pwlsim.simulate`'s ``event_sink``) so memory stays flat, and copper and
-inductor losses from the winding and boost-inductor ∫i². They are averaged over
+inductor losses from the winding and boost-inductor ∫i² (and the DC-link
+capacitor's ESR, which the analytic tier neglects: well below 0.01 % of the
+losses). They are averaged over
 bins of ``t_bin`` and put through the same eq. (19) as the analytic tier
 (:func:`~pwlsim.studies.eq19_efficiency`), with the mechanical power the
 machine's back-EMFs absorb as ``P_ac``.
@@ -67,7 +71,7 @@ def cycle_references(sc, cycle):
     return cyc, t, np.asarray(ms.rpm, float), np.asarray(ms.T, float), np.asarray(rl.P_ac, float), i_d, i_q
 
 
-def _build(sc, t, rpm, i_d, i_q, f_profile):
+def _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit):
     cv, bat, fc = sc.converters, sc.battery.conventional, sc.fuel_cell
     pwl = fc.pwl()
     c = Circuit("conventional-cycle")
@@ -98,7 +102,7 @@ def _build(sc, t, rpm, i_d, i_q, f_profile):
         SignalProfile("iq_ref", tuple(t), tuple(i_q), f_s=f_profile),
         FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3),
         FOC("inv", M, 0.0, 0.0, cv.f_sw_conventional, bat.V_oc, m_max=cv.m_max,
-            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref"),
+            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", pulse_inhibit=pulse_inhibit),
         _supervisor(sc, "inv.P_e", p_min),
         BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc,
                             p_ref_signal="sup.P_fc_ref"),
@@ -131,7 +135,10 @@ class _SwitchingEnergy:
     def __call__(self, ev, _cfg):
         self.count += len(ev)
         cls = self.cls[ev[:, 1].astype(np.int64)]
-        k = np.minimum((ev[:, 0] / self.t_bin).astype(np.int64), self.n - 1)
+        # bin of each event: [edge_k, edge_k+1); an event on an edge (to rounding) opens
+        # the later bin, as in losses.loss_series
+        k = np.floor(ev[:, 0] / self.t_bin + 1e-9).astype(np.int64)
+        k = np.clip(k, 0, self.n - 1)
         for c, (prefix, is_T) in enumerate(self.classes, start=1):
             e = ev[cls == c]
             if not len(e):
@@ -150,7 +157,8 @@ class _SwitchingEnergy:
                 self.E[(prefix, "D_rec")] += np.bincount(kk[off], weights=E, minlength=self.n)
 
 
-def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, progress=False):
+def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=True,
+                        progress=False):
     """The conventional drivetrain over a drive cycle at switching level.
 
     Parameters
@@ -166,6 +174,11 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         Averaging bin of the loss and power series [s] (a multiple of ``dt``).
     f_profile : float
         Update rate of the speed and current-reference profiles [Hz].
+    pulse_inhibit : bool
+        Gates off while the vehicle stands still with zero torque demanded (a
+        drive's pulse block; 19 % of the UDDS). The analytic tier has no loss
+        there either (P_ac = 0); without it the inverter switches the current
+        ripple around zero (see ``benchmarks/README.md`` for the effect).
 
     Returns
     -------
@@ -181,8 +194,10 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     dec = max(1, int(round(t_bin / dt)))
     t_bin = dec * dt
     n_bins = int(round(t_end / t_bin))
+    if n_bins < 1:
+        raise ScenarioError(f"run_cycle_switching: t_end = {t_end} s is shorter than one averaging bin t_bin = {t_bin} s")
     t_end = n_bins * t_bin
-    c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile)
+    c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit)
     models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}
     # the device names (event record columns) of the compiled netlist
     from ..statespace import StateSpaceModel
@@ -198,6 +213,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         raise ScenarioError("run_cycle_switching: the record does not hold every bin edge")
 
     def d(name):
+        if name not in r.integral_names:  # an element with zero resistance has no i^2 channel
+            return np.zeros(n_bins)
         return np.diff(r.integral(name)[k])
 
     # conduction per converter and category [J per bin]
@@ -220,6 +237,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     E_Lb = sc.converters.R_boost * d("int_i2(Lb)")
     E_esr = sc.dc_link.R_esr_fc * d("int_i2(Cfc.esr)")
     E_stack_R = float(np.max(sc.fuel_cell.pwl().R)) * d("int_i2(Rfc)")
+    E_bat_R = sc.battery.conventional.R_int * d("int_i2(Rbat)")  # inside the battery: not a drivetrain loss
     # int_p(source) is the power a source absorbs: the back-EMFs absorb the mechanical
     # power, the stack and the battery deliver theirs
     E_mech = sum(d(nm) for nm in r.integral_names if nm.startswith("int_p(M.e"))
@@ -235,6 +253,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     P_ref = np.interp(tc, t, P_ac_cycle)
     out = {
         "cycle": cyc.name, "system": "conventional", "t_end_s": t_end, "dt_s": dt, "t_bin_s": t_bin,
+        "pulse_inhibit": bool(pulse_inhibit),
         "wall_s": wall, "sim_s_per_wall_s": t_end / wall,
         "eta_eq19": eta,
         "energy_J": {
@@ -246,6 +265,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
             "copper": float(np.sum(E_cu)), "boost_inductor": float(np.sum(E_Lb)), "dc_link_esr": float(np.sum(E_esr)),
             "stack_series_R": float(np.sum(E_stack_R)),
             "fc_terminal": float(np.sum(E_fc - E_stack_R)),
+            "battery_internal_R": float(np.sum(E_bat_R)),
             **{f"{p}.{kk}": float(np.sum(v)) for p, cat in E.items() for kk, v in cat.items()},
             "losses_total": float(np.sum(E_loss)),
         },

@@ -461,3 +461,25 @@ def test_integrals_off_and_no_probes_stream_to_hdf5(tmp_path):
         assert back.integrals.shape == r.integrals.shape and back.signals.shape == r.signals.shape
         r.save(tmp_path / f"{name}_saved.h5")
         assert not list(tmp_path.glob("*.tmp-*"))
+
+
+def test_returns_to_python_do_not_change_a_bit():
+    """A run is bit-identical whether its configurations are known in advance (a repeated
+    run) or built on the way, and whatever the buffer size (flushes): the kernel's running
+    phase and rotation state persist across its returns to Python."""
+    from pwlsim.machines import PMSM, PMSMParams
+    from pwlsim.statespace._compile import clear_build_cache
+
+    M = PMSM("M", ("a", "b", "c"), PMSMParams(), 4000.0)
+    c = Circuit("r1").add(VoltageSource("Vdc", "p", "0", value=800.0)).add(
+        ThreePhaseInverter("inv", "p", "0", "a", "b", "c")).add(M)
+    kw = dict(t_end=4e-3, dt=1.3e-6, controls=[SPWM3("inv", 20e3, 0.87, M.omega_e / (2 * np.pi), theta0=1.79)],
+              probes=["I(M.La)", "I(M.Lb)"], x0=M.steady_phase_currents(0.0, 125.0))
+    clear_build_cache()
+    cold = simulate(c, **kw)
+    warm = simulate(c, **kw)
+    small = simulate(c, settings={"buffer": 64}, **kw)
+    assert cold.stats["configurations_built"] > 10 and warm.stats["configurations_built"] == 0
+    for r in (warm, small):
+        for f in ("t", "signals", "integrals", "events", "event_config", "final_state"):
+            assert np.array_equal(getattr(cold, f), getattr(r, f)), f

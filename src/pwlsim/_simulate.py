@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,7 @@ from .kernel import _kernel as K
 from .kernel._kernel import config_hash, run_kernel
 from .result import Result, ResultWriter
 from .statespace import DEV_SW, StateSpaceModel
+from .statespace import _compile as _compile_mod
 
 __all__ = ["simulate", "SimSettings"]
 
@@ -243,6 +245,25 @@ class _ConfigCache:
             self._insert(mk, i)
 
 
+#: the kernel-side configuration tables of recently simulated models, by fingerprint
+#: (netlist and probes): a repeated run of a circuit starts with every configuration
+#: it visited before, instead of returning to Python for each (~90 returns per R1 run)
+_CACHES: OrderedDict = OrderedDict()
+_CACHES_MAX = 16
+_compile_mod._clear_hooks.append(_CACHES.clear)
+
+
+def _config_cache(ss):
+    c = _CACHES.get(ss.fingerprint)
+    if c is None:
+        c = _CACHES[ss.fingerprint] = _ConfigCache(ss)
+        while len(_CACHES) > _CACHES_MAX:
+            _CACHES.popitem(last=False)
+    else:
+        _CACHES.move_to_end(ss.fingerprint)
+    return c
+
+
 def _sparse_rows(cfg):
     """(counts, indices, values) of the nonzero terms of every output row of ``[C D]``.
 
@@ -434,7 +455,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     max_iter = st.max_iter or (2 * nd + 8)
     max_sub = st.max_substeps or max(1000, int(1e8 * st.dt))
 
-    cache = _ConfigCache(ss)
+    cache = _config_cache(ss)
+    n_cfg0 = cache.count
     nf, nc, nw, gshape = K.scratch_sizes(n, m, nd, ss.n_out, len(omega), len(ch), max_iter, len(bus))
     wf = np.zeros(nf)
     wc = np.zeros(nc, np.complex128)
@@ -515,7 +537,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             "steps": int(ist[K.I_NSTEPS]),
             "substeps": int(ist[K.I_NSUB]),
             "events": int(ist[K.I_NEVT]),
-            "configurations": int(cache.count),
+            "configurations": int(cache.count),  # known for this model (this and earlier runs)
+            "configurations_built": int(cache.count - n_cfg0),  # built during this run
             "consistency_iterations": int(ist[K.I_NITER]),
             "max_iterations_at_an_instant": int(ist[K.I_MAXITER]),
             "located_crossings": int(ist[K.I_NROOT]),

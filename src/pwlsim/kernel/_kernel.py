@@ -80,12 +80,20 @@ I_MAXITER = 16
 I_NZERO = 17  # consecutive zero-length sub-steps (chatter guard)
 I_INITDONE = 18  # initial configuration resolved and reported
 I_SUBK = 19  # sub-steps taken in the present fixed step (stall guard)
-N_IST = 20
+# continuity of the loop's running values across returns to Python, so that where a
+# run returns (a new configuration, a full buffer) does not change a single bit
+I_RUN_INIT = 20  # 1 once the phase reference below has been set
+I_ETH_OK = 21
+I_NROT = 22
+I_YBUF_CI = 23
+I_EV_RESUME = 24  # the iteration converged before a return for a full event buffer
+N_IST = 25
 
 # ---- float state slots (fst)
 F_T = 0
 F_ERR_T = 1
-N_FST = 2
+F_TREF = 2  # t_ref of the phases theta_g(t) = theta_ref_g + omega_g (t - t_ref)
+N_FST = 3
 
 # event record columns
 EV_T, EV_DEV, EV_KIND, EV_IB, EV_IA, EV_VB, EV_VA = 0, 1, 2, 3, 4, 5, 6
@@ -313,10 +321,17 @@ def run_kernel(
             in_c[k] = in_amp[k] * bus[in_signal[k]] * np.exp(1j * (in_phase[k] - 0.5 * np.pi))
         else:
             in_c[k] = 0.0
-    # theta_g(t) = theta_g(t_ref) + omega_g (t - t_ref): no accumulated rounding
-    t_ref = fst[F_T]
-    for g in range(ngrp):
-        theta_ref[g] = theta[g]
+    # theta_g(t) = theta_g(t_ref) + omega_g (t - t_ref): no accumulated rounding; t_ref and
+    # theta_ref (in wf) persist across calls of one run
+    if ist[I_RUN_INIT] == 0:
+        fst[F_TREF] = fst[F_T]
+        for g in range(ngrp):
+            theta_ref[g] = theta[g]
+        ist[I_ETH_OK] = 0
+        ist[I_NROT] = 0
+        ist[I_YBUF_CI] = -1
+        ist[I_RUN_INIT] = 1
+    t_ref = fst[F_TREF]
     # e^{j omega_g h/2} of the fast full-step path
     for g in range(ngrp):
         w = omega[g]
@@ -327,13 +342,18 @@ def run_kernel(
     ci = -1
     # e^{j theta_g(t)}: advanced by each sub-step's rotation, recomputed exactly
     # every 64 sub-steps and after located crossings (rounding drift < 1e-14)
-    eth_ok = False
-    nrot = 0
+    eth_ok = ist[I_ETH_OK] == 1
+    nrot = ist[I_NROT]
     # ybuf holds the integrand rows at the present instant for configuration ybuf_ci
     # (-1: invalid); the next sub-step's start values are the last one's end values
-    ybuf_ci = -1
+    ybuf_ci = ist[I_YBUF_CI]
 
     while True:
+        # (stored at every iteration start: a return inside the iteration resumes here)
+        fst[F_TREF] = t_ref
+        ist[I_ETH_OK] = 1 if eth_ok else 0
+        ist[I_NROT] = nrot
+        ist[I_YBUF_CI] = ybuf_ci
         t = fst[F_T]
         if not eth_ok or nrot >= 64:
             for g in range(ngrp):
@@ -365,7 +385,15 @@ def run_kernel(
             nseen = 0
             converged = False
             short_mask = -1  # a voltage loop broken by turning gated transistors off
-            for it in range(max_iter):
+            n_it = max_iter
+            it = 0
+            if ist[I_EV_RESUME] == 1:
+                # resumed after flushing the event buffer: the converged configuration and
+                # its projected state are kept (projecting again would round differently)
+                ist[I_EV_RESUME] = 0
+                converged = True
+                n_it = 0
+            for it in range(n_it):
                 ist[I_NITER] += 1
                 # configuration lookup, written out (see _lookup)
                 ci = -1
@@ -526,6 +554,7 @@ def run_kernel(
             if changed != 0:
                 if ist[I_EV_N] + nd > ev.shape[0]:
                     ist[I_MASK] = mask
+                    ist[I_EV_RESUME] = 1
                     ist[I_EQ_N] = int(eq[0, 0])
                     return ST_EV_FULL  # caller flushes; iteration result is kept
                 # configuration lookup, written out (see _lookup)

@@ -60,9 +60,15 @@ _MEMO_CONFIGS = 8192
 _memo: OrderedDict = OrderedDict()
 
 
+#: callables run by clear_build_cache (caches derived from built configurations)
+_clear_hooks: list = []
+
+
 def clear_build_cache():
     """Forget the configurations built so far (they are rebuilt on demand)."""
     _memo.clear()
+    for hook in _clear_hooks:
+        hook()
 
 
 # numpy's LAPACK for the small dense problems of a configuration build: scipy's

@@ -227,18 +227,18 @@ def main(argv=None):
     log(f"R2/R3 closed loop, {t_cl} s")
     R.script("closed_loop.py", ["--t-end", str(t_cl)])
 
-    # ---- R4: whole EPA cycles at switching level (conventional drivetrain; see cycle_switching.py)
+    # ---- R4: whole EPA cycles at switching level, both drivetrains (see cycle_switching.py)
     if args.no_r4:
         R.absent("R4", "pwlsim", "skipped (--no-r4)")
     elif quick:
         log("R4 stretch: first 20 s of the HWFET at switching level")
         R.script("cycle_switching.py", ["highway", "--t-end", "20"])
+        R.script("cycle_switching.py", ["highway", "--t-end", "20", "--system", "dual_inverter"])
     else:
-        for cyc in ("highway", "urban"):
-            log(f"R4 {cyc} at switching level (several minutes)")
-            R.script("cycle_switching.py", [cyc])
-        R.absent("R4", "pwlsim (dual inverter)", "not run: the dual split keeps the FC vector on the current axis "
-                 "and cannot hold light-load / high-speed points (issue 3 notes)")
+        for system in ("conventional", "dual_inverter"):
+            for cyc in ("highway", "urban"):
+                log(f"R4 {cyc}, {system}, at switching level (several minutes)")
+                R.script("cycle_switching.py", [cyc, "--system", system])
 
     # ---- cost growth
     for T in ([0.025] if quick else [0.025, 0.05, 0.2]):
@@ -460,13 +460,15 @@ def summarise(rows):
     for r in rows:
         if r.get("case") == "R4" and r.get("wall_s"):
             cyc = r["settings"]["cycle"]
+            if r["settings"].get("system", "conventional") != "conventional":
+                cyc = f"{cyc}_{r['settings']['system']}"
             s[f"R4_{cyc}_wall_s"] = r["wall_s"]
             s[f"R4_{cyc}_sim_s"] = r["sim_s"]
             s[f"R4_{cyc}_eta_switching_level"] = r["eta_switching_level"]
             s[f"R4_{cyc}_eta_analytic_tier"] = r["eta_analytic_tier"]
             s[f"R4_{cyc}_peak_rss_MB"] = r["peak_rss_MB"]
             if r["settings"].get("whole_cycle"):
-                s[f"target_R4_{cyc}"] = bool(r["wall_s"] <= TARGETS["R4_wall_s"][cyc])
+                s[f"target_R4_{cyc}"] = bool(r["wall_s"] <= TARGETS["R4_wall_s"][r["settings"]["cycle"]])
     m = _pick(rows, "R1-regasym", "motulator")
     p = _pick(rows, "R1-regasym", "pwlsim")
     if m and p and m.get("wall_s"):

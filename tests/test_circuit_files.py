@@ -30,6 +30,9 @@ def test_circuit_file_matches_python_builder(name, build):
     a, b = out["file"], out["python"]
     # identical up to the rounding of the values written in the file (6 digits)
     # (closed loop: the rounding of u_fc, i_q_ref and R_series in the file shifts the
-    # start-up transient by a fraction of an ampere of ~300 A)
-    assert np.max(np.abs(a["I(M.La)"] - b["I(M.La)"])) < 0.5  # [A]
+    # start-up transient, where the controllers are at their limits, by up to ~2 A of
+    # ~300 A; it has died out after 8 ms)
+    assert np.max(np.abs(a["I(M.La)"] - b["I(M.La)"])) < 3.0  # [A]
+    late = a.t > 0.008
+    assert np.max(np.abs(a["I(M.La)"][late] - b["I(M.La)"][late])) < 0.1  # [A]
     assert np.mean(a["I(Dfc)"][-500:]) == pytest.approx(np.mean(b["I(Dfc)"][-500:]), rel=1e-3)

@@ -41,6 +41,34 @@ def test_energy_bookkeeping_closes(hwy6):
     assert hwy6["events"] == hwy6["stats"]["events"] > 100000
 
 
+@pytest.fixture(scope="module")
+def hwy6_dual(sc):
+    return run_cycle_switching(sc, "highway", dt=25e-6, t_end=6.0, system="dual_inverter")
+
+
+def test_dual_inverter_stretch(hwy6, hwy6_dual):
+    d, c = hwy6_dual, hwy6
+    assert d["system"] == "dual_inverter" and d["pulse_inhibit"] is False
+    s = d["_series"]
+    late = s["t"] > 4.0
+    assert np.allclose(s["P_ac"][late], s["P_ref"][late], rtol=0.02, atol=200.0)
+    # the same machine, speed and torque references as the conventional run
+    assert d["energy_J"]["mechanical"] == pytest.approx(c["energy_J"]["mechanical"], rel=1e-3)
+    e = d["energy_J"]
+    for k in ("invf.T_cond", "invf.D_cond", "invf.T_sw", "invb.T_cond", "invb.D_cond", "invb.T_sw", "copper"):
+        assert e[k] > 0.0, k
+    assert e["boost_inductor"] == 0.0
+    lhs = e["fc_source"] + e["battery_source"]
+    resistive = e["copper"] + e["dc_link_esr"] + e["stack_series_R"]
+    # (the DC-link capacitor starts at the stack's open-circuit voltage: ~20 J released)
+    assert lhs == pytest.approx(e["mechanical"] + resistive + e["stored_change"], rel=1e-6)
+    assert abs(e["stored_change"]) < 100.0
+    assert abs(d["energy_audit_relative_residual"]) < 1e-8
+    # the stack delivers at most what the plan asks of it (plus the trim's few per cent)
+    assert 0.0 < d["fc_split"]["fc_terminal_J"] <= 1.05 * d["fc_split"]["requested_fc_ac_J"]
+    assert 0.5 < d["eta_eq19"]["eta"] < 1.0
+
+
 def test_references_and_validation(sc):
     cyc, t, rpm, T, P, i_d, i_q = cycle_references(sc, "highway")
     assert len(t) == len(rpm) == len(i_q) and np.all(rpm >= 0)
@@ -52,6 +80,8 @@ def test_references_and_validation(sc):
         run_cycle_switching(sc, "highway", t_end=1e6)
     with pytest.raises(PwlsimError, match="bin"):
         run_cycle_switching(sc, "highway", t_end=0.01)
+    with pytest.raises(PwlsimError, match="system"):
+        run_cycle_switching(sc, "highway", t_end=1.0, system="trolleybus")
 
 
 def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
@@ -67,6 +97,9 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     assert main(["cycle-switching", "highway", "--t-end", "99999", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end" in err[0]
+    assert main(["cycle-switching", "highway", "--system", "dual_inverter", "--t-end", "0.5", "--out", str(out)]) == 0
+    res = json.loads((out / "cycle_switching_highway_dual_inverter.json").read_text())
+    assert res["system"] == "dual_inverter" and "(dual_inverter)" in capsys.readouterr().out
     with pytest.raises(SystemExit) as e:
         main(["cycle-switching", "moon"])
     assert e.value.code == 2

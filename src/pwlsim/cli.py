@@ -67,9 +67,11 @@ def _parser():
     sub.choices["table4"].add_argument("--scheduler", default=None, metavar="ADDRESS",
                                        help="dask scheduler for --tier loss_map (default: local 2-process cluster)")
 
-    cs = sub.add_parser("cycle-switching", help="a drive cycle at switching level, conventional drivetrain "
+    cs = sub.add_parser("cycle-switching", help="a drive cycle at switching level, closed loop "
                                                  "(issue 7 R4; the whole HWFET takes minutes)")
     cs.add_argument("cycle", choices=("highway", "urban"))
+    cs.add_argument("--system", choices=("conventional", "dual_inverter"), default="conventional",
+                    help="drivetrain (default: conventional)")
     cs.add_argument("--t-end", type=_float, default=None, help="simulate only the first T seconds")
     cs.add_argument("--dt", type=_float, default=25e-6, help="kernel step [s] (default 25e-6)")
     cs.add_argument("--out", default="out", help="output directory (default: out)")
@@ -244,10 +246,11 @@ def _cmd_cycle_switching(a):
         raise PwlsimError(f"cannot create the output directory {a.out!r}: {exc}") from None
     if not os.access(a.out, os.W_OK):
         raise PwlsimError(f"the output directory {a.out!r} is not writable")
-    res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty())
+    res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty(), system=a.system)
     res.pop("_series")
-    res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency("conventional")["eta"]
-    path = os.path.join(a.out, f"cycle_switching_{a.cycle}.json")
+    res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency(a.system)["eta"]
+    suffix = "" if a.system == "conventional" else "_dual_inverter"
+    path = os.path.join(a.out, f"cycle_switching_{a.cycle}{suffix}.json")
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w") as f:
         json.dump(res, f, indent=1, default=float)
@@ -255,7 +258,7 @@ def _cmd_cycle_switching(a):
     if a.json:
         print(json.dumps(res, default=float))
     else:
-        print(f"cycle-switching {a.cycle} -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
+        print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
               f"{100 * res['eta_analytic_tier']:.2f} % analytic tier (whole cycle)")
     return 0

@@ -273,6 +273,19 @@ class DualInverterControl(ControlBlock):
         Battery inverter's carrier shifted by half a period (True) or in phase.
     ki_p : float
         Integral gain of the FC-power trim [V/(W s)]; default from the nominal voltages.
+    k_fw : float
+        Field-weakening integrator gain [A/(V s)], 0 off: negative d-current while the
+        voltage demand exceeds 95 % of the combined limit, or while no split with the FC
+        inverter delivering power keeps both inverters linear (braking at high speed).
+    i_q_ref_signal, i_d_ref_signal : str
+        Bus signals replacing the constant current references (e.g. a cycle's plan).
+
+    Notes
+    -----
+    The split (in the kernel, ``dual_sample``) is the analytic tier's chord rule
+    (:mod:`pwlsim.studies._drivetrain`): the FC vector in phase with the current, turned
+    off it only as far as the battery inverter's limit needs, and the FC power clipped
+    to what the lens of linear splits allows.
     """
 
     inv_fc: str

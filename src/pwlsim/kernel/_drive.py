@@ -156,6 +156,46 @@ def _limit(v_d, v_q, v_lim):
 
 
 @njit(cache=True)
+def chord_bounds(v_i, v_j, r_a, r_b):
+    """Extent [c_lo, c_hi] along i^ of the lens A ∩ B (disk r_a around 0, disk r_b around
+    (v_i, v_j)); (inf, -inf) if it is empty. Scalar form of studies._drivetrain.chord_bounds."""
+    tol = 1e-9
+    d = np.sqrt(v_i * v_i + v_j * v_j)
+    if d > (r_a + r_b) * (1.0 + tol):
+        return np.inf, -np.inf
+    d_safe = d if d > 0.0 else 1.0
+    a = (r_a * r_a - r_b * r_b + d * d) / (2.0 * d_safe)
+    h = np.sqrt(max(r_a * r_a - a * a, 0.0))
+    x_mid = a * v_i / d_safe
+    x_h = h * abs(v_j) / d_safe
+    if (r_a - v_i) ** 2 + v_j * v_j <= r_b * r_b * (1.0 + tol):
+        c_hi = r_a
+    elif (v_i + r_b) ** 2 + v_j * v_j <= r_a * r_a * (1.0 + tol):
+        c_hi = v_i + r_b
+    else:
+        c_hi = x_mid + x_h
+    if (r_a + v_i) ** 2 + v_j * v_j <= r_b * r_b * (1.0 + tol):
+        c_lo = -r_a
+    elif (v_i - r_b) ** 2 + v_j * v_j <= r_a * r_a * (1.0 + tol):
+        c_lo = v_i - r_b
+    else:
+        c_lo = x_mid - x_h
+    return c_lo, c_hi
+
+
+@njit(cache=True)
+def chord_point(v_i, v_j, r_a, r_b, c):
+    """s of the point of A ∩ B on x·i^ = c closest to s = 0 (scalar studies._drivetrain.chord_point)."""
+    hA = np.sqrt(max(r_a * r_a - c * c, 0.0))
+    hB = np.sqrt(max(r_b * r_b - (c - v_i) ** 2, 0.0))
+    lo = max(-hA, v_j - hB)
+    hi = min(hA, v_j + hB)
+    if lo <= hi:
+        return min(max(0.0, lo), hi)
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
 def foc_sample(par, st, t, y, bus, eq):
     fc, tc0, mode, dead = par[0], par[1], int(par[2]), par[3]
     half = 0.5 / fc
@@ -307,9 +347,12 @@ def dual_sample(par, st, t, y, bus, eq):
     Strategy (paper eqs. 4-5): the FC inverter's voltage vector is in phase with the
     winding current, so it exchanges only active power, |v_fc| = 2 P_fc,ref / (3 |i|)
     (plus an integral trim on the measured FC power); the battery inverter supplies
-    the rest, v_bat = v - v_fc. At its limit (m = m_max) the FC inverter delivers
-    what it can and the battery inverter takes the shortfall; when the battery
-    inverter also saturates, the total voltage is limited and the current
+    the rest, v_bat = v - v_fc. Where that would take the battery inverter beyond its
+    limit (high speed) the FC vector turns off the current axis, as far as needed and
+    no further (the chord split of the analytic tier); where the FC inverter cannot
+    carry the requested power with this current (light load) it delivers what the
+    lens of linear splits allows and the battery inverter takes the shortfall. When
+    no split keeps both linear, the total voltage is limited and the current
     controllers stop integrating (no windup).
     """
     fc, tc0, inter, mode, dead = par[0], par[1], int(par[2]), int(par[3]), par[4]
@@ -331,33 +374,70 @@ def dual_sample(par, st, t, y, bus, eq):
         v_d, v_q, idr, e_d, e_q = _foc_voltage(par, st, bus, i_d, i_q, u_fc, Ts, omega, 26, 53)
         v_lim_tot = m_max * 0.5 * (u_fc + u_bat)
         v_d, v_q, sat, mag = _limit(v_d, v_q, v_lim_tot)
-        # FC share: in phase with the measured current
+        # FC share (the analytic tier's chord split, studies._drivetrain): in the frame of
+        # the measured current, v_fc = c i^ + s j^ with c = 2 P_fc / (3 |i|) (plus an
+        # integral trim on the measured FC power), clipped to the extent [c_lo, c_hi] of
+        # the lens where both inverters stay linear (and c >= 0: the stack cannot
+        # absorb); s is the point of the chord closest to 0 (the FC vector in phase with
+        # the current unless the battery inverter's limit needs it turned)
         i_mag = np.sqrt(i_d * i_d + i_q * i_q)
         p_ref = bus[int(par[39])] if par[39] >= 0 else par[38]
         p_fc_meas = _meas(y, par[20], par[22]) * _meas(y, par[40], 0.0)
-        if i_mag > 1e-3:
-            a_lim = m_max * 0.5 * u_fc
+        a_lim = m_max * 0.5 * u_fc
+        b_lim = m_max * 0.5 * u_bat
+        on_current = i_mag > 1e-3
+        if on_current:
+            ed = i_d / i_mag
+            eq_ = i_q / i_mag
             a_ff = 2.0 * p_ref / (3.0 * i_mag)
+        else:
+            # no current yet: no power flows whatever the split; both vectors along v
+            # with equal modulation (the analytic tier's split at zero current), so the
+            # whole voltage range is there to build the current up
+            v_mag = np.sqrt(v_d * v_d + v_q * v_q)
+            ed, eq_ = (v_d / v_mag, v_q / v_mag) if v_mag > 0.0 else (0.0, 1.0)
+            a_ff = v_mag * a_lim / (a_lim + b_lim)
+        v_i = v_d * ed + v_q * eq_
+        v_j = -v_d * eq_ + v_q * ed
+        c_lo, c_hi = chord_bounds(v_i, v_j, a_lim, b_lim)
+        c_lo = max(c_lo, 0.0)
+        if on_current:
             a_fc = a_ff + st[11]
-            # conditional integration of the FC-power trim (no windup while the FC
-            # inverter is at its voltage limit or the current is still building up)
-            if 0.0 < a_fc < a_lim and not sat:
+            # conditional integration of the FC-power trim (no windup while the split
+            # is at a limit or the current is still building up)
+            if c_lo < a_fc < c_hi and not sat:
                 st[11] += par[41] * Ts * (p_ref - p_fc_meas)
                 st[11] = min(max(st[11], -0.2 * a_lim), 0.2 * a_lim)
-            a_fc = min(max(a_ff + st[11], 0.0), a_lim)
-            vfd = a_fc * i_d / i_mag
-            vfq = a_fc * i_q / i_mag
+            a_ff += st[11]
+        if c_hi >= c_lo:
+            c = min(max(a_ff, c_lo), c_hi)
+            s_ = chord_point(v_i, v_j, a_lim, b_lim, c)
         else:
-            vfd = 0.0
-            vfq = 0.0
+            # no linear split with P_fc >= 0 (strong braking at high speed): the FC
+            # inverter passes no power but supplies what it can of the voltage
+            # perpendicular to the current; the battery inverter saturates
+            c = 0.0
+            s_ = min(max(v_j, -a_lim), a_lim)
+        vfd = c * ed - s_ * eq_
+        vfq = c * eq_ + s_ * ed
+        vfd, vfq, _, _ = _limit(vfd, vfq, a_lim)  # (rounding at the lens edge)
         vbd = v_d - vfd
         vbq = v_q - vfq
-        vbd_s, vbq_s, sat_b, mag_b = _limit(vbd, vbq, m_max * 0.5 * u_bat)
+        vbd_s, vbq_s, sat_b, mag_b = _limit(vbd, vbq, b_lim * (1.0 + 1e-9))
         if not (sat or sat_b):
             st[1] += par[31] * Ts * e_d
             st[2] += par[33] * Ts * e_q
         if par[42] > 0.0:
-            st[6] = min(0.0, st[6] + par[42] * Ts * (0.95 * v_lim_tot - mag))
+            # field weakening: drive i_d negative while the voltage demand exceeds 95 % of
+            # the combined limit, or while the lens of linear splits leaves the FC inverter
+            # (almost) no room to deliver power (c_hi below 2 % of its limit: braking at
+            # high speed, where the winding voltage opposes the current and only an FC
+            # inverter that absorbed power could help the battery inverter, which the
+            # stack's diode forbids); relaxes back to zero otherwise
+            e_fw = 0.95 * v_lim_tot - mag
+            if on_current and c_hi - 0.02 * a_lim < e_fw:
+                e_fw = c_hi - 0.02 * a_lim if np.isfinite(c_hi) else -mag
+            st[6] = min(0.0, st[6] + par[42] * Ts * e_fw)
         delay = par[36]
         theta_apply = theta + omega * (0.5 + delay) * Ts
         inv_park(theta_apply, vfd, vfq, r_f)

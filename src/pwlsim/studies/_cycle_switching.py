@@ -31,10 +31,20 @@ bins of ``t_bin`` and put through the same eq. (19) as the analytic tier
 (:func:`~pwlsim.studies.eq19_efficiency`), with the mechanical power the
 machine's back-EMFs absorb as ``P_ac``.
 
-The dual-inverter drivetrain is not run at switching level over a cycle: its
-split controller keeps the FC voltage vector on the current axis and cannot hold
-light-load and high-speed points (see the issue-3 notes), so a cycle run would
-not track the schedule.
+The dual-inverter drivetrain (``system="dual_inverter"``) runs the same way, with
+the plan of the analytic tier's dual run (:func:`~pwlsim.studies.run_cycle`): its
+dq current references (field weakening at the combined voltage limit) and the AC
+power its supervisor asks of the FC inverter (the stack power reference less the
+FC inverter's loss), as 1 Hz signals. The in-kernel controller splits the winding
+voltage between the inverters by the analytic tier's chord rule (the FC vector in
+phase with the current, turned where the battery inverter's limit needs it) and
+delivers what the lens of linear splits allows: where the torque current cannot
+carry the requested FC power the battery takes the shortfall (the scenario's
+``supervisor.fc_limited = "curtail"``). The supervisor does not run in the kernel
+here: the plan's current references and its FC request belong together. There is
+no pulse inhibit: the analytic plan keeps the stack at its idle power, which the
+FC inverter cannot pass without current, so the inverters switch at standstill
+with zero references (losses at zero current are zero).
 """
 
 from __future__ import annotations
@@ -46,14 +56,20 @@ import numpy as np
 from .._errors import ScenarioError
 from .._simulate import simulate
 from ..circuit import Capacitor, Circuit, Diode, HalfBridge, Inductor, Resistor, ThreePhaseInverter, VoltageSource
-from ..control import FOC, BoostCurrentControl, FuelCellThevenin, SignalProfile, SpeedProfile
+from ..control import FOC, BoostCurrentControl, DualInverterControl, FuelCellThevenin, SignalProfile, SpeedProfile
 from ..losses import CATEGORIES
 from ..machines import PMSM, steady_state_point
 from ..vehicle import acceleration, load_cycle, motor_speed_torque, road_load
 from ._cycle import eq19_efficiency
 from ._systems import _supervisor
 
-__all__ = ["run_cycle_switching", "cycle_references"]
+__all__ = ["run_cycle_switching", "cycle_references", "dual_plan"]
+
+K_FW_DUAL = 50.0
+"""Field-weakening integrator gain of the dual drive in the cycle run [A/(V s)]: the
+d-current it adds where braking at high speed leaves no linear split with P_fc >= 0
+(about 2 V/A of winding reactance at 4500 rpm: a loop of ~100 rad/s, well below the
+current loops)."""
 
 
 def cycle_references(sc, cycle):
@@ -113,6 +129,56 @@ def _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit):
     return c, ctl, M, x0
 
 
+def dual_plan(sc, cycle):
+    """The analytic tier's dual-inverter plan per 1 Hz sample: i_d, i_q [A] and the AC
+    power asked of the FC inverter [W] (stack power reference less its loss, >= 0)."""
+    from ._cycle import run_cycle
+
+    r = run_cycle(sc, cycle)
+    s = r["dual_inverter"]
+    sp = s.extra["split"]
+    L_fc = s.P_fc - s.extra["P_fc_ac"]  # the FC inverter's loss of the analytic tier
+    P_req = np.maximum(s.p_fc_ref - L_fc, 0.0)
+    return np.asarray(sp.i_d, float), np.asarray(sp.i_q, float), P_req
+
+
+def _build_dual(sc, cyc, t, rpm, f_profile):
+    cv, bat, fc = sc.converters, sc.battery.dual, sc.fuel_cell
+    pwl = fc.pwl()
+    i_d, i_q, P_req = dual_plan(sc, cyc)
+    c = Circuit("dual-inverter-cycle")
+    R_s = float(np.max(pwl.R))  # as in _build
+    seg = int(np.argmax(pwl.R))
+    c.add(VoltageSource("Efc", "fc_e", "0", waveform="signal", signal="fc.E", value=float(pwl.E[seg])))
+    c.add(Resistor("Rfc", "fc_e", "fc_r", R=R_s))
+    c.add(Diode("Dfc", "fc_r", "pf"))
+    c.add(Capacitor("Cfc", "pf", "0", C=sc.dc_link.C_fc, R_esr=sc.dc_link.R_esr_fc))
+    if bat.R_int > 0:
+        c.add(VoltageSource("Vbat", "pb0", "nb", value=bat.V_oc)).add(Resistor("Rbat", "pb0", "pb", R=bat.R_int))
+    else:
+        c.add(VoltageSource("Vbat", "pb", "nb", value=bat.V_oc))
+    c.add(ThreePhaseInverter("invf", "pf", "0", "a1", "b1", "c1"))
+    c.add(ThreePhaseInverter("invb", "pb", "nb", "a2", "b2", "c2"))
+    M = PMSM("M", ("a1", "b1", "c1", "a2", "b2", "c2"), sc.motor, float(rpm[0]), speed_signal="M.w_e")
+    c.add(M)
+    p0 = float(P_req[0])
+    v_fc0 = float(pwl.V(fc.I_for_power(p0))) if p0 > 0 else float(pwl.V(0.0))
+    ctl = [
+        SpeedProfile(M, tuple(t), tuple(rpm), f_s=f_profile),
+        SignalProfile("id_ref", tuple(t), tuple(i_d), f_s=f_profile),
+        SignalProfile("iq_ref", tuple(t), tuple(i_q), f_s=f_profile),
+        SignalProfile("pfc_ref", tuple(t), tuple(P_req), f_s=f_profile),
+        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3),
+        DualInverterControl("invf", "invb", M, 0.0, 0.0, p0, cv.f_sw_dual, v_fc0, bat.V_oc,
+                            u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)", i_fc_probe="I(Dfc)",
+                            interleave=True, m_max=cv.m_max, p_ref_signal="pfc_ref",
+                            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", k_fw=K_FW_DUAL),
+    ]
+    start = {"V(Cfc)": float(pwl.V(0.0))}  # no current at rest: the stack's open-circuit end of the curve
+    x0 = [start.get(nm, 0.0) for nm in c.compile().state_names()]
+    return c, ctl, M, x0, P_req
+
+
 class _SwitchingEnergy:
     """Event sink: switching and recovery energies per converter, category and bin."""
 
@@ -158,8 +224,8 @@ class _SwitchingEnergy:
 
 
 def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=True,
-                        progress=False):
-    """The conventional drivetrain over a drive cycle at switching level.
+                        progress=False, system="conventional"):
+    """One drivetrain over a drive cycle at switching level.
 
     Parameters
     ----------
@@ -179,6 +245,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         drive's pulse block; 19 % of the UDDS). The analytic tier has no loss
         there either (P_ac = 0); without it the inverter switches the current
         ripple around zero (see ``benchmarks/README.md`` for the effect).
+        Conventional drivetrain only (module docstring).
+    system : {"conventional", "dual_inverter"}
 
     Returns
     -------
@@ -197,8 +265,16 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     if n_bins < 1:
         raise ScenarioError(f"run_cycle_switching: t_end = {t_end} s is shorter than one averaging bin t_bin = {t_bin} s")
     t_end = n_bins * t_bin
-    c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit)
-    models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}
+    if system == "conventional":
+        c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit)
+        models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}
+        bat = sc.battery.conventional
+    elif system == "dual_inverter":
+        c, ctl, M, x0, P_req = _build_dual(sc, cyc, t, rpm, f_profile)
+        models = {"invf": sc.device("dual_inverter"), "invb": sc.device("dual_inverter")}
+        bat = sc.battery.dual
+    else:
+        raise ScenarioError(f"run_cycle_switching: system must be 'conventional' or 'dual_inverter', got {system!r}")
     # the device names (event record columns) of the compiled netlist
     from ..statespace import StateSpaceModel
 
@@ -234,10 +310,14 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         E[prefix] = cat
     R_s = sc.motor.R_s
     E_cu = R_s * sum(d(f"int_i2(M.L{x})") for x in "abc")
-    E_Lb = sc.converters.R_boost * d("int_i2(Lb)")
+    E_Lb = sc.converters.R_boost * d("int_i2(Lb)")  # (zero without a boost)
     E_esr = sc.dc_link.R_esr_fc * d("int_i2(Cfc.esr)")
     E_stack_R = float(np.max(sc.fuel_cell.pwl().R)) * d("int_i2(Rfc)")
-    E_bat_R = sc.battery.conventional.R_int * d("int_i2(Rbat)")  # inside the battery: not a drivetrain loss
+    if system == "dual_inverter":  # the FC inverter's AC request of the plan (linear in time) over [0, t_end]
+        tq = np.union1d(t[t < t_end], [t_end])
+        pq = np.interp(tq, t, P_req)
+        plan_req = float(np.sum(0.5 * (pq[1:] + pq[:-1]) * np.diff(tq)))
+    E_bat_R = bat.R_int * d("int_i2(Rbat)")  # inside the battery: not a drivetrain loss
     # int_p(source) is the power a source absorbs: the back-EMFs absorb the mechanical
     # power, the stack and the battery deliver theirs
     E_mech = sum(d(nm) for nm in r.integral_names if nm.startswith("int_p(M.e"))
@@ -252,8 +332,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     tc = t_bin * (np.arange(n_bins) + 0.5)
     P_ref = np.interp(tc, t, P_ac_cycle)
     out = {
-        "cycle": cyc.name, "system": "conventional", "t_end_s": t_end, "dt_s": dt, "t_bin_s": t_bin,
-        "pulse_inhibit": bool(pulse_inhibit),
+        "cycle": cyc.name, "system": system, "t_end_s": t_end, "dt_s": dt, "t_bin_s": t_bin,
+        "pulse_inhibit": bool(pulse_inhibit) and system == "conventional",
         "wall_s": wall, "sim_s_per_wall_s": t_end / wall,
         "eta_eq19": eta,
         "energy_J": {
@@ -268,12 +348,15 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
             "battery_internal_R": float(np.sum(E_bat_R)),
             **{f"{p}.{kk}": float(np.sum(v)) for p, cat in E.items() for kk, v in cat.items()},
             "losses_total": float(np.sum(E_loss)),
+            "stored_change": float(r.energy["stored_change_J"]),  # inductors and capacitors, end - start
         },
         "tracking": {
             "P_mech_rms_error_W": float(np.sqrt(np.mean((P_ac - P_ref) ** 2))),
             "P_mech_max_abs_error_W": float(np.max(np.abs(P_ac - P_ref))),
         },
         "events": int(sink.count),
+        **({"fc_split": {"requested_fc_ac_J": float(plan_req), "fc_terminal_J": float(np.sum(E_fc - E_stack_R))}}
+           if system == "dual_inverter" else {}),
         "stats": r.stats,
         "energy_audit_relative_residual": float(r.energy["relative_residual"]),
     }

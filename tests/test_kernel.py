@@ -483,3 +483,31 @@ def test_returns_to_python_do_not_change_a_bit():
     for r in (warm, small):
         for f in ("t", "signals", "integrals", "events", "event_config", "final_state"):
             assert np.array_equal(getattr(cold, f), getattr(r, f)), f
+
+
+@pytest.mark.parametrize("dt", [2e-3, 5e-3])
+def test_several_crossings_in_one_step_are_taken_in_order(dt):
+    """Three-phase diode bridge with source inductance (commutation overlap): a diode
+    turns on (voltage crossing) and its partner turns off (current crossing) within one
+    large step. The crossing solver must take the earliest first; the event sequence
+    and instants are those of a run at a small step."""
+    def bridge():
+        c = Circuit("rect")
+        for k, ph in enumerate("abc"):
+            c.add(VoltageSource(f"V{ph}", f"s{ph}", "n", waveform="sine", amplitude=325.0, frequency=50.0,
+                                phase=-2 * np.pi * k / 3))
+            c.add(Inductor(f"L{ph}", f"s{ph}", ph, L=2e-3, R=0.05))
+            c.add(Diode(f"Dp{ph}", ph, "p")).add(Diode(f"Dn{ph}", "m", ph))
+        c.add(Resistor("Rn", "n", "0", R=1e3))
+        c.add(Inductor("Ld", "p", "q", L=5e-3, R=0.1)).add(Resistor("R", "q", "m", R=20.0))
+        c.add(Resistor("Rm", "m", "0", R=1e3))
+        return c
+
+    a = simulate(bridge(), t_end=0.06, dt=2e-6, probes=["I(La)"]).events
+    b = simulate(bridge(), t_end=0.06, dt=dt, probes=["I(La)"]).events
+    assert len(a) == len(b) > 30
+    np.testing.assert_array_equal(a[:, EV_DEV], b[:, EV_DEV])
+    np.testing.assert_array_equal(a[:, EV_KIND], b[:, EV_KIND])
+    assert np.max(np.abs(a[:, EV_T] - b[:, EV_T])) < 1e-12
+    # commutation overlap: some turn-on and turn-off fall less than one step apart
+    assert np.min(np.diff(b[:, EV_T])[np.diff(b[:, EV_T]) > 0]) < dt

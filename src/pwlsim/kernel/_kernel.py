@@ -878,6 +878,7 @@ def run_kernel(
                     f0 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
                     row = row_dev_i + d
                     off = 0.0
+                    is_v = False
                 else:
                     continue
             elif _device_allowed(dev_kind, dev_gate, gate, d):
@@ -888,6 +889,7 @@ def run_kernel(
                     f1 = -f1
                     row = row_dev_v + d
                     off = dev_vf[d]
+                    is_v = True
                 else:
                     continue
             else:
@@ -926,15 +928,25 @@ def run_kernel(
                     for q in range(nx):
                         b += rmul(c_sv[ci, row, q], c_V[ci, c_si[ci, row, q], i])
                     work_c[i] = b
+                # safeguarded Newton on the bracket [lo, hi] (the derivative comes with
+                # the modal form: dz_i/ds = lam_i z_i + sum_g wu_gi e^{j w_g s}), regula
+                # falsi with the Illinois modification where Newton leaves the bracket.
+                # With an earlier crossing already found, f is probed there first: a
+                # device still fine at that instant cannot be the first to cross.
+                ftol = 1e-3 * (v_tol if is_v else i_tol)
+                probe = t_cross < tau
+                skipped = False
+                s = t_cross if probe else lo - flo * (hi - lo) / (fhi - flo)
+                by_f = False
                 sroot = hi
                 for _ in range(60):
-                    s = lo - flo * (hi - lo) / (fhi - flo)
-                    if not (lo < s < hi):
+                    if not (lo < s < hi) and not probe:
                         s = 0.5 * (lo + hi)
                     for g in range(ngrp):
                         w = omega[g]
                         R2[g] = complex(np.cos(w * s), np.sin(w * s)) if w != 0.0 else 1.0 + 0.0j
                     fs = -off
+                    dfs = 0.0
                     for i in range(n):
                         li = c_lam[ci, i]
                         real = li.imag == 0.0
@@ -945,6 +957,7 @@ def run_kernel(
                             er = 0.0
                             e = np.exp(rmul(s, li))
                         a = cmul(e, E2[i])
+                        da = 0.0j
                         for g in range(ngrp):
                             wgi = wu[g, i]
                             if wgi == 0.0:
@@ -965,23 +978,52 @@ def run_kernel(
                                 else:
                                     gg = cdiv(R2[g] - e, complex(-li.real, w - li.imag))
                             a += cmul(gg, wgi)
+                            da += cmul(wgi, R2[g])
+                        da += cmul(li, a)
                         cr = work_c[i]
                         fs += cr.real * a.real - cr.imag * a.imag
+                        dfs += cr.real * da.real - cr.imag * da.imag
                     for q in range(nx, nx + nu):
                         k = c_si[ci, row, q]
                         rg = R2[in_group[k]]
                         fs += c_sv[ci, row, q] * (U[k].real * rg.real - U[k].imag * rg.imag)
+                        # d/ds Re(U e^{j w s}) = -w Im(U e^{j w s})
+                        dfs -= c_sv[ci, row, q] * omega[in_group[k]] * (U[k].real * rg.imag + U[k].imag * rg.real)
                     if sgn < 0.0:
                         fs = -fs
+                        dfs = -dfs
+                    if probe:
+                        probe = False
+                        if fs > 0.0:
+                            skipped = True  # crosses after the earlier crossing, if at all
+                            break
+                        hi, fhi = s, fs
+                        s = lo - flo * (hi - lo) / (fhi - flo)
+                        continue
                     if fs > 0.0:
                         lo, flo = s, fs
-                        fhi *= 0.5
                     else:
                         hi, fhi = s, fs
-                        flo *= 0.5
                     if fs == 0.0 or hi - lo < 1e-12 * h:
                         break
-                sroot = hi
+                    if abs(fs) <= ftol and abs(fs) <= 1e-10 * h * abs(dfs):
+                        by_f = True  # |f| below a thousandth of the tolerance, |ds| < 1e-10 h
+                        break
+                    s_n = s - fs / dfs if dfs != 0.0 else -1.0
+                    if lo < s_n < hi:
+                        s = s_n
+                    else:
+                        if fs > 0.0:
+                            fhi *= 0.5
+                        else:
+                            flo *= 0.5
+                        s = lo - flo * (hi - lo) / (fhi - flo)
+                if skipped:
+                    sroot = tau
+                elif by_f:
+                    sroot = s
+                else:
+                    sroot = hi
             if sroot < t_cross:
                 t_cross = sroot
                 cross_dev = d

@@ -59,7 +59,7 @@ def test_dual_inverter_stretch(hwy6, hwy6_dual):
         assert e[k] > 0.0, k
     assert e["boost_inductor"] == 0.0
     lhs = e["fc_source"] + e["battery_source"]
-    resistive = e["copper"] + e["dc_link_esr"] + e["stack_series_R"]
+    resistive = e["copper"] + e["dc_link_esr"] + e["stack_series_R"] + e["battery_internal_R"]
     # (the DC-link capacitor starts at the stack's open-circuit voltage: ~20 J released)
     assert lhs == pytest.approx(e["mechanical"] + resistive + e["stored_change"], rel=1e-6)
     assert abs(e["stored_change"]) < 100.0

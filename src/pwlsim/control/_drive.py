@@ -275,8 +275,13 @@ class DualInverterControl(ControlBlock):
         Integral gain of the FC-power trim [V/(W s)]; default from the nominal voltages.
     k_fw : float
         Field-weakening integrator gain [A/(V s)], 0 off: negative d-current while the
-        voltage demand exceeds 95 % of the combined limit, or while no split with the FC
-        inverter delivering power keeps both inverters linear (braking at high speed).
+        voltage demand exceeds ``fw_margin`` of the combined limit, or while no split with
+        the FC inverter delivering power keeps both inverters linear (braking at high
+        speed); bounded by i_d = -psi_m / L_d.
+    fw_margin : float
+        Fraction of the combined voltage limit (m_max/2)(u_fc + u_bat) above which the
+        field weakening acts [-] (1.0: only when the demand exceeds the limit, e.g. when
+        the current references already contain the field weakening).
     i_q_ref_signal, i_d_ref_signal : str
         Bus signals replacing the constant current references (e.g. a cycle's plan).
 
@@ -309,6 +314,7 @@ class DualInverterControl(ControlBlock):
     k_fw: float = 0.0
     ki_p: float = -1.0
     t_c0: float = 0.0
+    fw_margin: float = 0.95
     dead_time: float = 0.0
     zero_sequence: str = "none"
     i_q_ref_signal: str = ""
@@ -321,6 +327,8 @@ class DualInverterControl(ControlBlock):
             _num("DualInverterControl", p, getattr(self, p), 0.0, None, lo_open=True)
         _num("DualInverterControl", "P_fc_ref", self.P_fc_ref, 0.0)
         _num("DualInverterControl", "m_max", self.m_max, 0.0, 1.2, lo_open=True)
+        _num("DualInverterControl", "k_fw", self.k_fw, 0.0)
+        _num("DualInverterControl", "fw_margin", self.fw_margin, 0.0, 1.0, lo_open=True)
         if self.sampling not in _SAMPLING:
             raise ParameterError(f"DualInverterControl: sampling must be one of {list(_SAMPLING)}")
         if self.delay not in (0, 1):
@@ -353,7 +361,8 @@ class DualInverterControl(ControlBlock):
                self.P_fc_ref, p_bus, r_ifc, ki_p if r_ifc >= 0 else 0.0, self.k_fw,
                _bus(bus, "dual.i_d"), _bus(bus, "dual.i_q"), _bus(bus, "dual.P_fc"), _bus(bus, "dual.m_fc"),
                _bus(bus, "dual.m_bat"), _bus(bus, "dual.P_e"), _ZERO_SEQ[self.zero_sequence],
-               *_speed_bus(bus, self.machine), *_ref_bus(bus, self.i_q_ref_signal, self.i_d_ref_signal)]
+               *_speed_bus(bus, self.machine), *_ref_bus(bus, self.i_q_ref_signal, self.i_d_ref_signal),
+               self.fw_margin]
         return BLK_DUAL, np.array(par, float), 12, tc0
 
 

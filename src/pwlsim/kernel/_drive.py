@@ -337,7 +337,7 @@ def boost_sample(par, st, t, y, bus, eq):
 #      (FC power trim integrator gain [V/(W s)]), 42 k_fw,
 #      43 bus i_d, 44 bus i_q, 45 bus P_fc, 46 bus m_fc, 47 bus m_bat, 48 bus P_e,
 #      49 zero-sequence (0 none, 1 min-max), 50..52 bus (omega_e, theta, t) of a speed block (-1: constant),
-#      53, 54 bus i_q_ref, i_d_ref (-1: the constants)
+#      53, 54 bus i_q_ref, i_d_ref (-1: the constants), 55 fw_margin
 # st:  0 k, 1 int_d, 2 int_q, 3..5 pending FC refs, 6 i_d_fw, 7 pending flag, 8..10 pending bat refs,
 #      11 FC power trim (added to |v_fc|)
 @njit(cache=True)
@@ -381,17 +381,23 @@ def dual_sample(par, st, t, y, bus, eq):
         # absorb); s is the point of the chord closest to 0 (the FC vector in phase with
         # the current unless the battery inverter's limit needs it turned)
         i_mag = np.sqrt(i_d * i_d + i_q * i_q)
+        i_q_ref = e_q + i_q
+        i_ref_mag = np.sqrt(idr * idr + i_q_ref * i_q_ref)
+        # p_ref is compared with the stack's measured terminal power; with ideal switches
+        # in the circuit (losses computed from the run) that equals the FC inverter's AC power
         p_ref = bus[int(par[39])] if par[39] >= 0 else par[38]
         p_fc_meas = _meas(y, par[20], par[22]) * _meas(y, par[40], 0.0)
         a_lim = m_max * 0.5 * u_fc
         b_lim = m_max * 0.5 * u_bat
-        on_current = i_mag > 1e-3
+        # (a current reference of zero: no power can pass, whatever the ripple current's
+        # direction; the zero-current split below)
+        on_current = i_mag > 1e-3 and i_ref_mag > 0.1
         if on_current:
             ed = i_d / i_mag
             eq_ = i_q / i_mag
             a_ff = 2.0 * p_ref / (3.0 * i_mag)
         else:
-            # no current yet: no power flows whatever the split; both vectors along v
+            # no current (yet): no power flows whatever the split; both vectors along v
             # with equal modulation (the analytic tier's split at zero current), so the
             # whole voltage range is there to build the current up
             v_mag = np.sqrt(v_d * v_d + v_q * v_q)
@@ -403,10 +409,12 @@ def dual_sample(par, st, t, y, bus, eq):
         c_lo = max(c_lo, 0.0)
         if on_current:
             a_fc = a_ff + st[11]
-            # conditional integration of the FC-power trim (no windup while the split
-            # is at a limit or the current is still building up)
-            if c_lo < a_fc < c_hi and not sat:
-                st[11] += par[41] * Ts * (p_ref - p_fc_meas)
+            # conditional integration of the FC-power trim: not while the split is held
+            # at a bound the error pushes it against (no windup), but back from it
+            e_p = p_ref - p_fc_meas
+            if not sat and ((c_lo < a_fc < c_hi) or (a_fc <= c_lo and e_p > 0.0)
+                            or (a_fc >= c_hi and e_p < 0.0)):
+                st[11] += par[41] * Ts * e_p
                 st[11] = min(max(st[11], -0.2 * a_lim), 0.2 * a_lim)
             a_ff += st[11]
         if c_hi >= c_lo:
@@ -428,16 +436,18 @@ def dual_sample(par, st, t, y, bus, eq):
             st[1] += par[31] * Ts * e_d
             st[2] += par[33] * Ts * e_q
         if par[42] > 0.0:
-            # field weakening: drive i_d negative while the voltage demand exceeds 95 % of
-            # the combined limit, or while the lens of linear splits leaves the FC inverter
-            # (almost) no room to deliver power (c_hi below 2 % of its limit: braking at
-            # high speed, where the winding voltage opposes the current and only an FC
-            # inverter that absorbed power could help the battery inverter, which the
-            # stack's diode forbids); relaxes back to zero otherwise
-            e_fw = 0.95 * v_lim_tot - mag
+            # field weakening: drive i_d negative while the voltage demand exceeds
+            # fw_margin (par 55) of the combined limit, or while the lens of linear splits
+            # leaves the FC inverter (almost) no room to deliver power (c_hi below 2 % of
+            # its limit: braking at high speed, where the winding voltage opposes the
+            # current and only an FC inverter that absorbed power could help the battery
+            # inverter, which the stack's diode forbids); relaxes back to zero otherwise,
+            # and stops at i_d = -psi_m / L_d (zero flux: beyond it nothing is gained)
+            fw_margin = par[55] if par.shape[0] > 55 else 0.95
+            e_fw = fw_margin * v_lim_tot - mag
             if on_current and c_hi - 0.02 * a_lim < e_fw:
-                e_fw = c_hi - 0.02 * a_lim if np.isfinite(c_hi) else -mag
-            st[6] = min(0.0, st[6] + par[42] * Ts * e_fw)
+                e_fw = c_hi - 0.02 * a_lim
+            st[6] = min(0.0, max(st[6] + par[42] * Ts * e_fw, -par[29] / par[27]))
         delay = par[36]
         theta_apply = theta + omega * (0.5 + delay) * Ts
         inv_park(theta_apply, vfd, vfq, r_f)

@@ -947,6 +947,7 @@ def run_kernel(
                         R2[g] = complex(np.cos(w * s), np.sin(w * s)) if w != 0.0 else 1.0 + 0.0j
                     fs = -off
                     dfs = 0.0
+                    fscale = abs(off)  # size of the terms: the rounding floor of f
                     for i in range(n):
                         li = c_lam[ci, i]
                         real = li.imag == 0.0
@@ -983,10 +984,12 @@ def run_kernel(
                         cr = work_c[i]
                         fs += cr.real * a.real - cr.imag * a.imag
                         dfs += cr.real * da.real - cr.imag * da.imag
+                        fscale += (abs(cr.real) + abs(cr.imag)) * (abs(a.real) + abs(a.imag))
                     for q in range(nx, nx + nu):
                         k = c_si[ci, row, q]
                         rg = R2[in_group[k]]
                         fs += c_sv[ci, row, q] * (U[k].real * rg.real - U[k].imag * rg.imag)
+                        fscale += abs(c_sv[ci, row, q]) * (abs(U[k].real) + abs(U[k].imag))
                         # d/ds Re(U e^{j w s}) = -w Im(U e^{j w s})
                         dfs -= c_sv[ci, row, q] * omega[in_group[k]] * (U[k].real * rg.imag + U[k].imag * rg.real)
                     if sgn < 0.0:
@@ -1006,8 +1009,11 @@ def run_kernel(
                         hi, fhi = s, fs
                     if fs == 0.0 or hi - lo < 1e-12 * h:
                         break
-                    if abs(fs) <= ftol and abs(fs) <= 1e-10 * h * abs(dfs):
-                        by_f = True  # |f| below a thousandth of the tolerance, |ds| < 1e-10 h
+                    # |f| below a thousandth of the tolerance and |ds| < 1e-10 h, or f at its
+                    # rounding floor (nothing better to be had)
+                    f_floor = 1e-14 * fscale
+                    if abs(fs) <= max(ftol, f_floor) and (abs(fs) <= 1e-10 * h * abs(dfs) or abs(fs) <= f_floor):
+                        by_f = True
                         break
                     s_n = s - fs / dfs if dfs != 0.0 else -1.0
                     if lo < s_n < hi:

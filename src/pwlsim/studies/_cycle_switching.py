@@ -69,7 +69,9 @@ K_FW_DUAL = 50.0
 """Field-weakening integrator gain of the dual drive in the cycle run [A/(V s)]: the
 d-current it adds where braking at high speed leaves no linear split with P_fc >= 0
 (about 2 V/A of winding reactance at 4500 rpm: a loop of ~100 rad/s, well below the
-current loops)."""
+current loops). The plan's current references already hold the field weakening of the
+voltage limit, so the controller's own voltage criterion is set at the limit itself
+(``fw_margin=1.0``: it acts only in transients that ask for more)."""
 
 
 def cycle_references(sc, cycle):
@@ -172,7 +174,7 @@ def _build_dual(sc, cyc, t, rpm, f_profile):
         DualInverterControl("invf", "invb", M, 0.0, 0.0, p0, cv.f_sw_dual, v_fc0, bat.V_oc,
                             u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)", i_fc_probe="I(Dfc)",
                             interleave=True, m_max=cv.m_max, p_ref_signal="pfc_ref",
-                            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", k_fw=K_FW_DUAL),
+                            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", k_fw=K_FW_DUAL, fw_margin=1.0),
     ]
     start = {"V(Cfc)": float(pwl.V(0.0))}  # no current at rest: the stack's open-circuit end of the curve
     x0 = [start.get(nm, 0.0) for nm in c.compile().state_names()]

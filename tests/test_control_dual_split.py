@@ -57,3 +57,29 @@ def test_high_speed_point_turns_the_fc_vector():
     assert float(sp.m_bat) == pytest.approx(1.0, rel=1e-9) and not bool(sp.fc_limited)
     assert np.mean(r["bus:dual.m_fc"][late]) == pytest.approx(float(sp.m_fc), rel=1e-2)
     assert abs(r.energy["relative_residual"]) < 1e-8
+
+
+def _both_on(masks, names):
+    """Event configurations in which both transistors of some leg conduct."""
+    bit = {n: i for i, n in enumerate(names)}
+    bad = np.zeros(len(masks), bool)
+    for n in names:
+        if n.endswith(".hi.T"):
+            hi, lo = bit[n], bit[n.replace(".hi.T", ".lo.T")]
+            bad |= ((masks >> hi) & 1).astype(bool) & ((masks >> lo) & 1).astype(bool)
+    return bad
+
+
+def test_saturated_fc_inverter_never_shoots_through():
+    """At the FC inverter's limit (m_fc = 1) the held references reach +-1: a carrier
+    half-period then has no pulse. Its edges must not leave both gates of a leg on (the
+    FC DC link is a capacitor with ESR, so a shoot-through is not refused as a short:
+    it would dump the capacitor, which the energy audit shows)."""
+    sc = load_scenario().with_overrides({"operating_point.speed_rpm": 4500.0, "operating_point.torque": 80.0,
+                                         "operating_point.P_fc": 25e3}, check_operating_point=False)
+    s = build_dual_inverter(sc)
+    r = simulate(s.circuit, t_end=0.1, dt=25e-6, controls=s.controls, probes=["V(pf)"])
+    assert np.max(r["bus:dual.m_fc"][r.t > 0.05]) == pytest.approx(1.0, abs=1e-9)
+    assert not np.any(_both_on(np.asarray(r.event_config, np.int64), r.device_names))
+    assert np.min(r["V(pf)"][r.t > 0.05]) > 250.0
+    assert abs(r.energy["relative_residual"]) < 1e-8

@@ -221,6 +221,11 @@ def block_sample(kind, par, st, t, y, bus, eq):
                 if r >= 1.0 or r <= -1.0:
                     upper = r >= 1.0
                     const = True
+            if not const and (tx - ta <= dead or tb - tx <= dead):
+                # a pulse no wider than the dead time is dropped (edges across a dead time
+                # could overtake each other and gate both switches of the leg on)
+                upper = (tx - ta > dead) if rising else (tx - ta <= dead)
+                const = True
             if const:
                 # constant over the half period
                 if upper:

@@ -44,24 +44,35 @@ def leg_edges(eq, ta, half, rising, r, g_hi, g_lo, dead):
     """Edges of one leg over the carrier half-period [ta, ta+half] for a held reference r.
 
     Regular sampling: upper switch on while r exceeds the triangular carrier
-    (-1 at a minimum, +1 at a maximum). Returns False on queue overflow.
+    (-1 at a minimum, +1 at a maximum). A pulse of either switch no wider than the
+    dead time is dropped (the leg stays in one state over the half-period), so that
+    no edges can overtake each other across a dead time: both switches of a leg are
+    never gated on together. Returns False on queue overflow.
     """
     ok = True
     r = min(1.0, max(-1.0, r))
-    if rising:
-        tx = ta + (r + 1.0) * 0.5 * half
+    tb = ta + half
+    tx = ta + ((r + 1.0) if rising else (1.0 - r)) * 0.5 * half
+    if tx - ta <= dead or tb - tx <= dead:
+        # one state over the half-period: rising (upper on first) loses its upper pulse
+        # where tx is near ta, its lower one where tx is near tb; falling the reverse
+        upper = (tx - ta > dead) if rising else (tx - ta <= dead)
+        if upper:
+            ok &= push_edge(eq, ta, g_lo, 0)
+            ok &= push_edge(eq, ta + dead, g_hi, 1)
+        else:
+            ok &= push_edge(eq, ta, g_hi, 0)
+            ok &= push_edge(eq, ta + dead, g_lo, 1)
+    elif rising:
         ok &= push_edge(eq, ta, g_lo, 0)
         ok &= push_edge(eq, ta + dead, g_hi, 1)
-        if r < 1.0:
-            ok &= push_edge(eq, tx, g_hi, 0)
-            ok &= push_edge(eq, tx + dead, g_lo, 1)
+        ok &= push_edge(eq, tx, g_hi, 0)
+        ok &= push_edge(eq, tx + dead, g_lo, 1)
     else:
-        tx = ta + (1.0 - r) * 0.5 * half
         ok &= push_edge(eq, ta, g_hi, 0)
         ok &= push_edge(eq, ta + dead, g_lo, 1)
-        if r > -1.0:
-            ok &= push_edge(eq, tx, g_lo, 0)
-            ok &= push_edge(eq, tx + dead, g_hi, 1)
+        ok &= push_edge(eq, tx, g_lo, 0)
+        ok &= push_edge(eq, tx + dead, g_hi, 1)
     return ok
 
 

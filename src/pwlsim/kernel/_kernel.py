@@ -719,10 +719,13 @@ def run_kernel(
                 if gate[g] != v:
                     changed_any = True
                 gate[g] = v
+                # remove it keeping the queue in insertion order: edges due at the same
+                # instant apply in the order they were pushed (a leg's "off, then on")
                 last = int(eq[0, 0])
-                eq[best, 0] = eq[last, 0]
-                eq[best, 1] = eq[last, 1]
-                eq[best, 2] = eq[last, 2]
+                for e2 in range(best, last):
+                    eq[e2, 0] = eq[e2 + 1, 0]
+                    eq[e2, 1] = eq[e2 + 1, 1]
+                    eq[e2, 2] = eq[e2 + 1, 2]
                 eq[0, 0] = last - 1
             for d in range(nd):
                 if dev_kind[d] == DEV_SW:

@@ -17,8 +17,8 @@ Per fixed step ``[t_k, t_k + h]``:
 2. Diode-like devices are checked at the end of the sub-step: a conducting one
    whose current fell below zero, or a blocking one whose voltage rose above its
    threshold, crossed inside the sub-step. The earliest crossing is located by
-   Illinois root finding on the exact solution, the state re-propagated to it,
-   and the device flipped there.
+   a safeguarded Newton iteration on the exact solution (Illinois fallback), the
+   state re-propagated to it, and the device flipped there.
 3. At every discrete instant the consistency iteration resolves which devices
    conduct (bounded; chattering is an error naming the devices), every change
    of a device's state is recorded as an event, and the state is projected onto

@@ -65,11 +65,13 @@ from ._systems import _supervisor
 
 __all__ = ["run_cycle_switching", "cycle_references", "dual_plan"]
 
-K_FW_DUAL = 50.0
+K_FW_DUAL = 25.0
 """Field-weakening integrator gain of the dual drive in the cycle run [A/(V s)]: the
 d-current it adds where braking at high speed leaves no linear split with P_fc >= 0
-(about 2 V/A of winding reactance at 4500 rpm: a loop of ~100 rad/s, well below the
-current loops). The plan's current references already hold the field weakening of the
+(about 2 V/A of winding reactance at 4500 rpm: a loop of ~50 rad/s, well below the
+current loops). Measured on the first 150 s of the HWFET (one such braking onset):
+eta 96.685 / 96.684 / 96.682 % and rms mechanical-power error 98 / 130 / 184 W for
+25 / 50 / 100 A/(V s) (a faster loop overshoots into regeneration at the onset). The plan's current references already hold the field weakening of the
 voltage limit, so the controller's own voltage criterion is set at the limit itself
 (``fw_margin=1.0``: it acts only in transients that ask for more)."""
 

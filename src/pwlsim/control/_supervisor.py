@@ -174,7 +174,7 @@ class SupervisorParams:
         return state
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def supervisor_step(params, state, p_demand, dt):
     """Advance the supervisor by one sample; return the fuel-cell power reference.
 

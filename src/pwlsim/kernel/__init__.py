@@ -1,4 +1,13 @@
-"""The numba kernel: exact propagation, event location, in-kernel control blocks."""
+"""The numba kernel: exact propagation, event location, in-kernel control blocks.
+
+Every kernel function is compiled with ``@njit(cache=True, _nrt=False)``: numba's
+reference counting is off. None of them allocates (scratch arrays come from the
+caller, small vectors are tuples), and every array they see is owned by the
+caller for the whole call, so the counts would only ever go up and down again --
+two atomic operations per array argument of every call and per view, which were
+~8 % of a drive-cycle run (``benchmarks/README.md``). A kernel function that
+allocated would fail to compile, not misbehave.
+"""
 
 from ._stamp import kernel_sources, refresh_numba_cache
 

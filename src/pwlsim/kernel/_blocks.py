@@ -43,7 +43,7 @@ SPWM_REGULAR_SYM = 1
 SPWM_REGULAR_ASYM = 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def push_edge(eq, t, gate, value):
     """Append a gate edge to the queue ``eq`` (row 0: [count, -, -]; rows 1..count:
     [t, gate, value]: one array, so a call costs one reference count, not four);
@@ -58,7 +58,7 @@ def push_edge(eq, t, gate, value):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _ref_sine(m, w, th0, zs, phase, t):
     """r_x(t) = m cos(w t + th0 - x 2 pi/3), less the min-max zero sequence if zs.
 
@@ -76,14 +76,14 @@ def _ref_sine(m, w, th0, zs, phase, t):
     return r
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def _spwm_ref(par, bus, phase, t):
     if par[13] >= 0:
         return bus[int(par[13 + phase])]
     return _ref_sine(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, phase, t)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def zero_sequence_minmax(r):
     """In place: r_x -= (max(r) + min(r)) / 2 (extends the linear range to m = 2/sqrt(3))."""
     z = 0.5 * (max(r[0], max(r[1], r[2])) + min(r[0], min(r[1], r[2])))
@@ -91,7 +91,7 @@ def zero_sequence_minmax(r):
         r[x] -= z
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
     """Instant in [ta, tb] where the sine reference meets the carrier (Illinois).
 
@@ -149,7 +149,7 @@ def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def block_sample(kind, par, st, t, y, bus, eq):
     """Run one block at its sampling instant ``t``; returns its next sampling instant.
 

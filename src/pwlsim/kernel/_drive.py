@@ -19,12 +19,12 @@ where the voltage is applied.
 import numpy as np
 from numba import njit
 
-from ._blocks import push_edge, zero_sequence_minmax
+from ._blocks import push_edge
 
 TWO_PI_3 = 2.0 * np.pi / 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def park(theta, a, b, c):
     """Amplitude-invariant Park transform (d, q) of phase quantities."""
     d = (2.0 / 3.0) * (a * np.cos(theta) + b * np.cos(theta - TWO_PI_3) + c * np.cos(theta + TWO_PI_3))
@@ -32,14 +32,22 @@ def park(theta, a, b, c):
     return d, q
 
 
-@njit(cache=True)
-def inv_park(theta, d, q, out):
-    for k in range(3):
-        th = theta - k * TWO_PI_3
-        out[k] = d * np.cos(th) - q * np.sin(th)
+@njit(cache=True, _nrt=False)
+def inv_park3(theta, d, q):
+    """Inverse amplitude-invariant Park transform: the phase quantities (a, b, c)."""
+    return (d * np.cos(theta) - q * np.sin(theta),
+            d * np.cos(theta - TWO_PI_3) - q * np.sin(theta - TWO_PI_3),
+            d * np.cos(theta - 2 * TWO_PI_3) - q * np.sin(theta - 2 * TWO_PI_3))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def zero_sequence3(a, b, c):
+    """(a, b, c) less (max + min) / 2: the min-max zero sequence (linear range to 2/sqrt(3))."""
+    z = 0.5 * (max(a, max(b, c)) + min(a, min(b, c)))
+    return a - z, b - z, c - z
+
+
+@njit(cache=True, _nrt=False, inline="always")
 def leg_edges(eq, ta, half, rising, r, g_hi, g_lo, dead):
     """Edges of one leg over the carrier half-period [ta, ta+half] for a held reference r.
 
@@ -76,12 +84,12 @@ def leg_edges(eq, ta, half, rising, r, g_hi, g_lo, dead):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def _meas(y, row, default):
     return y[int(row)] if row >= 0 else default
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def _rotor(par, bus, o_const, o_bus, t):
     """Electrical speed [rad/s] and rotor angle [rad] at t.
 
@@ -96,7 +104,7 @@ def _rotor(par, bus, o_const, o_bus, t):
     return par[o_const], par[o_const] * t + par[o_const + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def interp_hold(ts, vs, t):
     """Linear interpolation in (ts, vs) at t, held constant outside [ts[0], ts[-1]]."""
     n = ts.shape[0]
@@ -116,7 +124,7 @@ def interp_hold(ts, vs, t):
     return vs[j] + (vs[j + 1] - vs[j]) * (t - ts[j]) / (ts[j + 1] - ts[j])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def _set_bus(bus, idx, value):
     if idx >= 0:
         bus[int(idx)] = value
@@ -132,7 +140,7 @@ def _set_bus(bus, idx, value):
 #      39, 40 bus i_q_ref, i_d_ref (-1: the constants 26, 25), 41 pulse inhibit (1: gates off at
 #      standstill with zero current references)
 # st:  0 k, 1 int_d, 2 int_q, 3..5 pending refs, 6 i_d_fw, 7 pending flag, 8 inhibited
-@njit(cache=True)
+@njit(cache=True, _nrt=False, inline="always")
 def _foc_voltage(par, st, bus, i_d, i_q, u_dc, Ts, omega, o_base, o_ref):
     """dq current PI with decoupling, voltage limit and conditional integration.
 
@@ -157,7 +165,7 @@ def _foc_voltage(par, st, bus, i_d, i_q, u_dc, Ts, omega, o_base, o_ref):
     return v_d, v_q, idr, e_d, e_q
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _limit(v_d, v_q, v_lim):
     mag = np.sqrt(v_d * v_d + v_q * v_q)
     if mag > v_lim and mag > 0.0:
@@ -166,7 +174,7 @@ def _limit(v_d, v_q, v_lim):
     return v_d, v_q, False, mag
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def chord_bounds(v_i, v_j, r_a, r_b):
     """Extent [c_lo, c_hi] along i^ of the lens A ∩ B (disk r_a around 0, disk r_b around
     (v_i, v_j)); (inf, -inf) if it is empty. Scalar form of studies._drivetrain.chord_bounds."""
@@ -194,7 +202,7 @@ def chord_bounds(v_i, v_j, r_a, r_b):
     return c_lo, c_hi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def chord_point(v_i, v_j, r_a, r_b, c):
     """s of the point of A ∩ B on x·i^ = c closest to s = 0 (scalar studies._drivetrain.chord_point)."""
     hA = np.sqrt(max(r_a * r_a - c * c, 0.0))
@@ -206,14 +214,13 @@ def chord_point(v_i, v_j, r_a, r_b, c):
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def foc_sample(par, st, t, y, bus, eq):
     fc, tc0, mode, dead = par[0], par[1], int(par[2]), par[3]
     half = 0.5 / fc
     k = st[0]
     ta = tc0 + k * half
     rising = (int(k) % 2) == 0
-    r = np.zeros(3)
     sample_now = mode == 2 or rising
     if sample_now and par.shape[0] > 41 and par[41] > 0.0:
         # pulse inhibit: at standstill with zero current references every gate is off
@@ -258,31 +265,26 @@ def foc_sample(par, st, t, y, bus, eq):
             st[6] = min(0.0, st[6] + par[29] * Ts * (0.95 * v_lim - mag))
         delay = par[27]
         theta_apply = theta + omega * (0.5 + delay) * Ts
-        inv_park(theta_apply, v_d_s, v_q_s, r)
-        for x in range(3):
-            r[x] = r[x] / (0.5 * u_dc)
+        ra, rb, rc = inv_park3(theta_apply, v_d_s, v_q_s)
+        ra, rb, rc = ra / (0.5 * u_dc), rb / (0.5 * u_dc), rc / (0.5 * u_dc)
         if par[35] > 0.0:
-            zero_sequence_minmax(r)
+            ra, rb, rc = zero_sequence3(ra, rb, rc)
         _set_bus(bus, par[30], i_d)
         _set_bus(bus, par[31], i_q)
         _set_bus(bus, par[32], v_d_s)
         _set_bus(bus, par[33], v_q_s)
         _set_bus(bus, par[34], 1.5 * (v_d_s * i_d + v_q_s * i_q))
-        if delay > 0.0:
-            if st[7] == 0.0:
-                for x in range(3):
-                    st[3 + x] = r[x]
-                st[7] = 1.0
-            for x in range(3):
-                tmp = st[3 + x]
-                st[3 + x] = r[x]
-                r[x] = tmp
+        # st[3..5] hold the last computed references; with the one-sample delay the
+        # previous ones apply now (the first sample applies its own)
+        if delay > 0.0 and st[7] != 0.0:
+            r = (st[3], st[4], st[5])
         else:
-            for x in range(3):
-                st[3 + x] = r[x]
+            r = (ra, rb, rc)
+        if delay > 0.0:
+            st[7] = 1.0
+        st[3], st[4], st[5] = ra, rb, rc
     else:
-        for x in range(3):
-            r[x] = st[3 + x]
+        r = (st[3], st[4], st[5])
     ok = True
     for x in range(3):
         ok &= leg_edges(eq, ta, half, rising, r[x], int(par[4 + 2 * x]), int(par[5 + 2 * x]), dead)
@@ -297,7 +299,7 @@ def foc_sample(par, st, t, y, bus, eq):
 #      6 v_out_nom, 7 kp, 8 ki, 9 i_ref, 10 bus P_ref (-1: use i_ref), 11 bus duty, 12 bus i_ref out,
 #      13 d_max
 # st:  0 k, 1 integrator, 2 duty
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def boost_sample(par, st, t, y, bus, eq):
     """Boost inductor-current control with duty feed-forward, symmetric triangular PWM.
 
@@ -351,7 +353,7 @@ def boost_sample(par, st, t, y, bus, eq):
 #      53, 54 bus i_q_ref, i_d_ref (-1: the constants), 55 fw_margin
 # st:  0 k, 1 int_d, 2 int_q, 3..5 pending FC refs, 6 i_d_fw, 7 pending flag, 8..10 pending bat refs,
 #      11 FC power trim (added to |v_fc|)
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def dual_sample(par, st, t, y, bus, eq):
     """Open-winding dual inverter: FOC of the winding voltage, split between the inverters.
 
@@ -372,8 +374,6 @@ def dual_sample(par, st, t, y, bus, eq):
     ta = tc0 + k * half
     rising = (int(k) % 2) == 0
     rising_b = rising if inter == 0 else not rising
-    r_f = np.zeros(3)
-    r_b = np.zeros(3)
     sample_now = mode == 2 or rising
     if sample_now:
         Ts = half if mode == 2 else 2.0 * half
@@ -461,42 +461,35 @@ def dual_sample(par, st, t, y, bus, eq):
             st[6] = min(0.0, max(st[6] + par[42] * Ts * e_fw, -par[29] / par[27]))
         delay = par[36]
         theta_apply = theta + omega * (0.5 + delay) * Ts
-        inv_park(theta_apply, vfd, vfq, r_f)
-        inv_park(theta_apply, vbd_s, vbq_s, r_b)
-        for x in range(3):
-            r_f[x] = r_f[x] / (0.5 * u_fc)
-            r_b[x] = -r_b[x] / (0.5 * u_bat)  # the battery inverter drives the winding's far end
+        fa, fb, fc_ = inv_park3(theta_apply, vfd, vfq)
+        ba, bb, bc = inv_park3(theta_apply, vbd_s, vbq_s)
+        fa, fb, fc_ = fa / (0.5 * u_fc), fb / (0.5 * u_fc), fc_ / (0.5 * u_fc)
+        # the battery inverter drives the winding's far end
+        ba, bb, bc = -ba / (0.5 * u_bat), -bb / (0.5 * u_bat), -bc / (0.5 * u_bat)
         if par[49] > 0.0:
             # each inverter's own zero sequence: it cannot drive current (isolated sources)
-            zero_sequence_minmax(r_f)
-            zero_sequence_minmax(r_b)
+            fa, fb, fc_ = zero_sequence3(fa, fb, fc_)
+            ba, bb, bc = zero_sequence3(ba, bb, bc)
         _set_bus(bus, par[43], i_d)
         _set_bus(bus, par[44], i_q)
         _set_bus(bus, par[45], p_fc_meas)
         _set_bus(bus, par[46], np.sqrt(vfd * vfd + vfq * vfq) / (0.5 * u_fc))
         _set_bus(bus, par[47], mag_b / (0.5 * u_bat))
         _set_bus(bus, par[48], 1.5 * (v_d * i_d + v_q * i_q))
-        if delay > 0.0:
-            if st[7] == 0.0:
-                for x in range(3):
-                    st[3 + x] = r_f[x]
-                    st[8 + x] = r_b[x]
-                st[7] = 1.0
-            for x in range(3):
-                tf = st[3 + x]
-                tb = st[8 + x]
-                st[3 + x] = r_f[x]
-                st[8 + x] = r_b[x]
-                r_f[x] = tf
-                r_b[x] = tb
+        # st[3..5], st[8..10] hold the last computed references (see foc_sample)
+        if delay > 0.0 and st[7] != 0.0:
+            r_f = (st[3], st[4], st[5])
+            r_b = (st[8], st[9], st[10])
         else:
-            for x in range(3):
-                st[3 + x] = r_f[x]
-                st[8 + x] = r_b[x]
+            r_f = (fa, fb, fc_)
+            r_b = (ba, bb, bc)
+        if delay > 0.0:
+            st[7] = 1.0
+        st[3], st[4], st[5] = fa, fb, fc_
+        st[8], st[9], st[10] = ba, bb, bc
     else:
-        for x in range(3):
-            r_f[x] = st[3 + x]
-            r_b[x] = st[8 + x]
+        r_f = (st[3], st[4], st[5])
+        r_b = (st[8], st[9], st[10])
     ok = True
     for x in range(3):
         ok &= leg_edges(eq, ta, half, rising, r_f[x], int(par[5 + 2 * x]), int(par[6 + 2 * x]), dead)
@@ -511,7 +504,7 @@ def dual_sample(par, st, t, y, bus, eq):
 # par: 0 f_s, 1 row i_fc, 2 bus E, 3 R_series (fixed, in the circuit), 4 n_seg,
 #      5.. I_break (n_seg + 1), then E_k (n_seg), then R_k (n_seg)
 # st:  0 k
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def fc_sample(par, st, t, y, bus, eq):
     """Thevenin update of the PEM stack at control rate.
 
@@ -541,7 +534,7 @@ def fc_sample(par, st, t, y, bus, eq):
 # par: 0 f_s, 1 bus in (motor electrical power demand), 2 bus out (FC power reference),
 #      3..6 SupervisorParams.to_array() (P_rated, P_min, tau_f, dP_max), 7 initial FC reference
 # st:  0 k, 1.. supervisor state (x_lp, p_fc)
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def supervisor_sample(par, st, t, y, bus, eq):
     """The power-sharing supervisor of section 2B at its sampling rate, on the bus.
 
@@ -564,7 +557,7 @@ from ..control._supervisor import supervisor_step  # noqa: E402
 #      6 theta0, 7 J, 8 B_visc, 9 T_load, 10 bus i_q (-1: none), 11 psi_m, 12 n points,
 #      13.. times [s], then omega_m [rad/s] of the profile
 # st:  0 k, 1 theta_e, 2 omega_m, 3 t of the last sample
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def speed_sample(par, st, t, y, bus, eq):
     """Machine speed at its sampling rate: an imposed profile or a mechanical model.
 
@@ -600,7 +593,7 @@ def speed_sample(par, st, t, y, bus, eq):
 # --------------------------------------------------------------------------- profile
 # par: 0 f_s, 1 bus out, 2 n points, 3.. times [s], then values
 # st:  0 k
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def profile_sample(par, st, t, y, bus, eq):
     """A bus signal following a piecewise-linear profile, updated at f_s (held between)."""
     n = int(par[2])

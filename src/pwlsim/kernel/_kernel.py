@@ -102,13 +102,13 @@ N_EVCOL = 7
 DEV_SW, DEV_T, DEV_D = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def config_hash(mask, hs):
     """Slot of a configuration mask in a table of size hs (same in Python and numba)."""
     return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) % hs
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _lookup(hkeys, hvals, mask):
     hs = hkeys.shape[0]
     h = config_hash(mask, hs)
@@ -121,7 +121,7 @@ def _lookup(hkeys, hvals, mask):
     return -1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _device_allowed(dev_kind, dev_gate, gate, d):
     """May device d conduct under the present gates?"""
     if dev_kind[d] == DEV_D:
@@ -129,7 +129,7 @@ def _device_allowed(dev_kind, dev_gate, gate, d):
     return gate[dev_gate[d]] == 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _row(sn, si, sv, ci, r, x, u):
     """y_r = C[ci, r] x + D[ci, r] u from the sparse rows (nonzero terms only, in
     the dense order: the same rounding). No array views: they cost reference counting."""
@@ -142,14 +142,14 @@ def _row(sn, si, sv, ci, r, x, u):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _y_probes(sn, si, sv, ci, nrec, x, u, y):
     """The probe rows (the first nrec outputs: the blocks' measurements)."""
     for r in range(nrec):
         y[r] = _row(sn, si, sv, ci, r, x, u)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _step_fast3(Phi, Gam, ci, x0, U, x_out):
     """x_out = Phi[ci] x0 + Re(Gam[ci] U) (see _propagate.step_fast)."""
     n = x0.shape[0]
@@ -165,7 +165,7 @@ def _step_fast3(Phi, Gam, ci, x0, U, x_out):
         x_out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _phasors(in_group, in_kind, in_value, in_signal, in_c, bus, eth, U):
     """Input phasors at the present instant; eth[g] = e^{j theta_g}.
 
@@ -186,7 +186,7 @@ def _phasors(in_group, in_kind, in_value, in_signal, in_c, bus, eth, U):
             U[k] = bus[in_signal[k]]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rotate(U, in_group, R, U_out, u_out):
     """U_out = U e^{j omega_g tau} (R[g] = e^{j omega_g tau}); u_out = Re(U_out)."""
     for k in range(U.shape[0]):
@@ -195,7 +195,7 @@ def _rotate(U, in_group, R, U_out, u_out):
         u_out[k] = v.real
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _substep(lam, V, Vinv, W, x, U, in_group, omega, tau, E, G, R, wu, work_c, Uh, xm, x1, um, u1):
     """General sub-step of length tau: xm, um at tau/2 and x1, u1 at tau (half-step coefficients)."""
     coef(lam, omega, 0.5 * tau, E, G, R)
@@ -220,7 +220,7 @@ def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     return nf, nc, nw, (3, k, k)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _build_fast(ci, h, lam, V, Vinv, W, in_group, omega, E, G, R, f_ok, f_h, f_om, f_Phi, f_Gam):
     """Half-step matrices of configuration ci for the full step h (see _propagate)."""
     coef(lam, omega, 0.5 * h, E, G, R)
@@ -231,7 +231,7 @@ def _build_fast(ci, h, lam, V, Vinv, W, in_group, omega, E, G, R, f_ok, f_h, f_o
     f_ok[ci] = 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_kernel(
     # model
     dev_kind, dev_gate, dev_vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,

@@ -30,7 +30,7 @@ from numba import njit
 _RECIP2 = np.array([1.0 / (k + 2) for k in range(16)])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def phi1(z):
     """phi1(z) = (e^z - 1)/z for complex z, accurate near 0."""
     if abs(z) < 0.5:
@@ -44,7 +44,7 @@ def phi1(z):
     return (np.exp(z) - 1.0) / z
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def phi1_horner(z):
     """phi1(z) = sum_j z^j/(j+1)! for |z| < 0.5 by Horner, terms chosen by |z|.
 
@@ -70,7 +70,7 @@ def phi1_horner(z):
     return complex(pr, pi)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def phi1_real(z):
     """phi1(z) for real |z| < 0.5 (Horner, as :func:`phi1_horner`)."""
     a2 = z * z
@@ -90,20 +90,20 @@ def phi1_real(z):
     return p
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cmul(a, b):
     """a b for complex a, b without numba's NaN-recovery branches (CPython's algorithm:
     ~12 % of a drive-cycle run); the operands here are finite."""
     return complex(a.real * b.real - a.imag * b.imag, a.real * b.imag + a.imag * b.real)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rmul(r, a):
     """r a for real r and complex a (numba promotes r to complex and multiplies fully)."""
     return complex(r * a.real, r * a.imag)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def cdiv(a, b):
     """a / b for complex b != 0 by a conj(b) / |b|^2 (numba's complex division, with its
     overflow scaling, was 8 % of a drive-cycle run; |b| here is a rate, ~1e-3..1e9 1/s)."""
@@ -112,7 +112,7 @@ def cdiv(a, b):
     return complex((a.real * br + a.imag * bi) * inv, (a.imag * br - a.real * bi) * inv)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def coef(lam, omega, th, E, G, R):
     """Coefficients of a sub-interval of length th (see module docstring).
 
@@ -155,7 +155,7 @@ def coef(lam, omega, th, E, G, R):
                 G[i, g] = cdiv(R[g] - e, s - li)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def input_wu(W, U, in_group, wu):
     """wu[g, i] = sum over inputs k of group g of W[i, k] U[k]."""
     ngrp, n = wu.shape
@@ -171,7 +171,7 @@ def input_wu(W, U, in_group, wu):
             wu[g, i] += W[i, k] * uk
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def apply_coef(V, Vinv, x0, wu, E, G, R, rotate, work_c, x_out):
     """x_out = Re V [E (V^-1 x0) + sum_g G[:, g] wu[g] (R[g] if rotate)].
 
@@ -203,7 +203,7 @@ def apply_coef(V, Vinv, x0, wu, E, G, R, rotate, work_c, x_out):
         x_out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def fast_coef(V, Vinv, W, in_group, E, G, Phi, Gam):
     """Phi = Re V diag(E) V^-1 (real), Gam[:, k] = V diag(G[:, g_k]) W[:, k]."""
     n = V.shape[0]
@@ -222,7 +222,7 @@ def fast_coef(V, Vinv, W, in_group, E, G, Phi, Gam):
             Gam[i, k] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def step_fast(Phi, Gam, x0, U, x_out):
     """x_out = Phi x0 + Re(Gam U) (one precomputed half step)."""
     n = x0.shape[0]
@@ -238,7 +238,7 @@ def step_fast(Phi, Gam, x0, U, x_out):
         x_out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def gfun(lam, s, tau, elt, est):
     """int_0^tau e^{lam (tau-r)} e^{s r} dr given elt = e^{lam tau}, est = e^{s tau}."""
     z = (s - lam) * tau
@@ -247,7 +247,7 @@ def gfun(lam, s, tau, elt, est):
     return (est - elt) / (s - lam)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def input_phasors(in_group, in_kind, in_amp, in_phase, in_value, in_signal, bus, theta, U):
     """Complex amplitude of every input at the present instant.
 
@@ -266,7 +266,7 @@ def input_phasors(in_group, in_kind, in_amp, in_phase, in_value, in_signal, bus,
             U[k] = bus[in_signal[k]]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def propagate(lam, V, Vinv, W, x0, U, in_group, omega, tau, work_c, work_g, x_out):
     """x_out = state after ``tau`` from ``x0`` (see module docstring).
 
@@ -311,7 +311,7 @@ def propagate(lam, V, Vinv, W, x0, U, in_group, omega, tau, work_c, work_g, x_ou
         x_out[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def input_values(U, in_group, omega, tau, u_out):
     """Real input values at time t + tau given phasors U at t."""
     for k in range(U.shape[0]):
@@ -322,7 +322,7 @@ def input_values(U, in_group, omega, tau, u_out):
             u_out[k] = (U[k] * np.exp(1j * w * tau)).real
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def output_row(C, D, r, x, u):
     """y_r = C[r] x + D[r] u."""
     acc = 0.0

@@ -52,6 +52,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numba import njit
 
 from .._errors import ScenarioError
 from .._simulate import simulate
@@ -204,27 +205,81 @@ class _SwitchingEnergy:
 
     def __call__(self, ev, _cfg):
         self.count += len(ev)
-        cls = self.cls[ev[:, 1].astype(np.int64)]
-        # bin of each event: [edge_k, edge_k+1); an event on an edge (to rounding) opens
-        # the later bin, as in losses.loss_series
-        k = np.floor(ev[:, 0] / self.t_bin + 1e-9).astype(np.int64)
-        k = np.clip(k, 0, self.n - 1)
-        for c, (prefix, is_T) in enumerate(self.classes, start=1):
-            e = ev[cls == c]
-            if not len(e):
-                continue
+        # one compiled pass sorts the chunk into (class, on/off) groups of contiguous
+        # (|i|, |v|, bin) columns; the loss models then run vectorised on each group
+        n_cls = len(self.classes)
+        off, ia, va, kb = _group_events(np.ascontiguousarray(ev), self.cls, n_cls, self.t_bin, self.n)
+        for c, (prefix, is_T) in enumerate(self.classes):
             model = self.models[prefix]
-            kk = k[cls == c]
-            off = e[:, 2] == 2
-            if is_T:
-                on = e[:, 2] == 1
-                E = np.zeros(len(e))
-                E[on] = model.E_on(np.abs(e[on, 4]), np.abs(e[on, 5]))
-                E[off] = model.E_off(np.abs(e[off, 3]), np.abs(e[off, 6]))
-                self.E[(prefix, "T_sw")] += np.bincount(kk, weights=E, minlength=self.n)
-            else:
-                E = model.E_rr(np.abs(e[off, 3]), np.abs(e[off, 6]))
-                self.E[(prefix, "D_rec")] += np.bincount(kk[off], weights=E, minlength=self.n)
+            for on in (True, False) if is_T else (False,):
+                g = 2 * c + (1 if on else 0)
+                a, b = off[g], off[g + 1]
+                if a == b:
+                    continue
+                i, v, k = ia[a:b], va[a:b], kb[a:b]
+                if is_T:
+                    E = model.E_on(i, v) if on else model.E_off(i, v)
+                    key = (prefix, "T_sw")
+                else:
+                    E = model.E_rr(i, v)
+                    key = (prefix, "D_rec")
+                self.E[key] += np.bincount(k, weights=E, minlength=self.n)
+
+
+@njit(cache=True, _nrt=False)  # no reference counting per call (see pwlsim.kernel)
+def _event_group(ev, e, cls):
+    """Group of event e (see _group_events), -1 if it has none."""
+    c = cls[int(ev[e, 1])]
+    if c == 0:
+        return -1
+    kind = ev[e, 2]
+    if kind == 1.0:
+        return 2 * (c - 1) + 1
+    if kind == 2.0:
+        return 2 * (c - 1)
+    return -1
+
+
+@njit(cache=True)
+def _group_events(ev, cls, n_cls, t_bin, n_bins):
+    """Group a chunk of events by device class and kind for the switching energies.
+
+    Group ``2 c + 1``: turn-on events of class c + 1 (|i| after, |v| before the event:
+    the transistor's commutation); group ``2 c``: turn-off events (|i| before, |v|
+    after). Events of devices of no class (0) are dropped. The bin of an event is
+    that of ``[edge_k, edge_k+1)``; an event on an edge (to rounding) opens the later
+    bin, as in :func:`~pwlsim.losses.loss_series`. Returns the group offsets
+    ``off`` (group g is ``[off[g], off[g+1])``) and the (|i|, |v|, bin) columns.
+    """
+    n = ev.shape[0]
+    ng = 2 * n_cls
+    off = np.zeros(ng + 1, np.int64)
+    for e in range(n):
+        g = _event_group(ev, e, cls)
+        if g >= 0:
+            off[g + 1] += 1
+    for g in range(ng):
+        off[g + 1] += off[g]
+    pos = off[:ng].copy()
+    m = off[ng]
+    ia = np.empty(m)
+    va = np.empty(m)
+    kb = np.empty(m, np.int64)
+    for e in range(n):
+        g = _event_group(ev, e, cls)
+        if g < 0:
+            continue
+        if g % 2 == 1:
+            i, v = abs(ev[e, 4]), abs(ev[e, 5])
+        else:
+            i, v = abs(ev[e, 3]), abs(ev[e, 6])
+        k = int(np.floor(ev[e, 0] / t_bin + 1e-9))
+        j = pos[g]
+        ia[j] = i
+        va[j] = v
+        kb[j] = min(max(k, 0), n_bins - 1)
+        pos[g] = j + 1
+    return off, ia, va, kb
 
 
 def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=True,

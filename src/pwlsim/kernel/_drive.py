@@ -24,20 +24,30 @@ from ._blocks import push_edge
 TWO_PI_3 = 2.0 * np.pi / 3.0
 
 
+#: cos and sin of 2 pi / 3 (the phase shifts of park / inv_park3 as rotations: one
+#: cos/sin pair per transform)
+_C3 = -0.5
+_S3 = np.sqrt(3.0) / 2.0
+
+
 @njit(cache=True, _nrt=False)
 def park(theta, a, b, c):
     """Amplitude-invariant Park transform (d, q) of phase quantities."""
-    d = (2.0 / 3.0) * (a * np.cos(theta) + b * np.cos(theta - TWO_PI_3) + c * np.cos(theta + TWO_PI_3))
-    q = -(2.0 / 3.0) * (a * np.sin(theta) + b * np.sin(theta - TWO_PI_3) + c * np.sin(theta + TWO_PI_3))
+    ct, st = np.cos(theta), np.sin(theta)
+    cb, sb = ct * _C3 + st * _S3, st * _C3 - ct * _S3  # theta - 2 pi/3
+    cc, sc = ct * _C3 - st * _S3, st * _C3 + ct * _S3  # theta + 2 pi/3
+    d = (2.0 / 3.0) * (a * ct + b * cb + c * cc)
+    q = -(2.0 / 3.0) * (a * st + b * sb + c * sc)
     return d, q
 
 
 @njit(cache=True, _nrt=False)
 def inv_park3(theta, d, q):
     """Inverse amplitude-invariant Park transform: the phase quantities (a, b, c)."""
-    return (d * np.cos(theta) - q * np.sin(theta),
-            d * np.cos(theta - TWO_PI_3) - q * np.sin(theta - TWO_PI_3),
-            d * np.cos(theta - 2 * TWO_PI_3) - q * np.sin(theta - 2 * TWO_PI_3))
+    ct, st = np.cos(theta), np.sin(theta)
+    cb, sb = ct * _C3 + st * _S3, st * _C3 - ct * _S3  # theta - 2 pi/3
+    cc, sc = ct * _C3 - st * _S3, st * _C3 + ct * _S3  # theta - 4 pi/3 = theta + 2 pi/3
+    return d * ct - q * st, d * cb - q * sb, d * cc - q * sc
 
 
 @njit(cache=True, _nrt=False)

@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from ._blocks import block_sample
-from ._propagate import apply_coef, cdiv, cmul, coef, fast_coef, input_wu, phi1_horner, phi1_real, rmul
+from ._propagate import apply_coef, cdiv, cis, cmul, coef, fast_coef, input_wu, phi1_horner, phi1_real, rmul
 
 # ---- status codes
 ST_DONE = 0
@@ -381,6 +381,9 @@ def run_kernel(
         # ------------------------------------------------ pending consistency iteration
         if ist[I_PENDING] == 1:
             ybuf_ci = -1
+            # the configuration before the changes, if it is the one in hand
+            ci_before = ci if ci_mask == ist[I_MASK_BEFORE] and ci_mask >= 0 else -1
+            ci_conv = -1
             mask = ist[I_MASK]
             nseen = 0
             converged = False
@@ -526,6 +529,7 @@ def run_kernel(
                                 worst, wdev = v_d, d
                 if newmask == mask:
                     converged = True
+                    ci_conv = ci
                     for j in range(n):
                         x[j] = xt[j]
                     break
@@ -557,26 +561,29 @@ def run_kernel(
                     ist[I_EV_RESUME] = 1
                     ist[I_EQ_N] = int(eq[0, 0])
                     return ST_EV_FULL  # caller flushes; iteration result is kept
-                # configuration lookup, written out (see _lookup)
-                ci = -1
-                hh = config_hash(mask, hs_tab)
-                for _ in range(hs_tab):
-                    if hkeys[hh] == mask:
-                        ci = hvals[hh]
-                        break
-                    if hkeys[hh] == -1:
-                        break
-                    hh = (hh + 1) % hs_tab
-                # configuration lookup, written out (see _lookup)
-                cb = -1
-                hh = config_hash(mb, hs_tab)
-                for _ in range(hs_tab):
-                    if hkeys[hh] == mb:
-                        cb = hvals[hh]
-                        break
-                    if hkeys[hh] == -1:
-                        break
-                    hh = (hh + 1) % hs_tab
+                # configuration lookups, written out (see _lookup); the iteration's own
+                # result and the configuration in hand before it are reused
+                ci = ci_conv
+                if ci < 0:
+                    hh = config_hash(mask, hs_tab)
+                    for _ in range(hs_tab):
+                        if hkeys[hh] == mask:
+                            ci = hvals[hh]
+                            break
+                        if hkeys[hh] == -1:
+                            break
+                        hh = (hh + 1) % hs_tab
+                    ci_conv = ci
+                cb = ci_before
+                if cb < 0:
+                    hh = config_hash(mb, hs_tab)
+                    for _ in range(hs_tab):
+                        if hkeys[hh] == mb:
+                            cb = hvals[hh]
+                            break
+                        if hkeys[hh] == -1:
+                            break
+                        hh = (hh + 1) % hs_tab
                 for k in range(m):
                     xb_u[k] = xub[n + k]
                 for j in range(n):
@@ -603,7 +610,13 @@ def run_kernel(
             ist[I_MASK] = mask
             ist[I_MASK_BEFORE] = mask
             ist[I_PENDING] = 0
-            ci_mask = -1
+            # ci is the converged configuration's index when the iteration ran or the
+            # events looked it up; otherwise it is looked up below
+            if ci_conv >= 0:
+                ci = ci_conv
+                ci_mask = mask
+            else:
+                ci_mask = -1
             if rec_sub == 1 and changed != 0 and ist[I_STARTED] == 1:
                 ist[I_STARTED] = 3  # record the values after the events too
 
@@ -795,7 +808,7 @@ def run_kernel(
             th = 0.5 * tau
             for g in range(ngrp):
                 w = omega[g]
-                R[g] = complex(np.cos(w * th), np.sin(w * th)) if w != 0.0 else 1.0 + 0.0j
+                R[g] = cis(w * th) if w != 0.0 else 1.0 + 0.0j
             for i in range(n):
                 li = c_lam[ci, i]
                 real = li.imag == 0.0
@@ -947,7 +960,7 @@ def run_kernel(
                         s = 0.5 * (lo + hi)
                     for g in range(ngrp):
                         w = omega[g]
-                        R2[g] = complex(np.cos(w * s), np.sin(w * s)) if w != 0.0 else 1.0 + 0.0j
+                        R2[g] = cis(w * s) if w != 0.0 else 1.0 + 0.0j
                     fs = -off
                     dfs = 0.0
                     fscale = abs(off)  # size of the terms: the rounding floor of f

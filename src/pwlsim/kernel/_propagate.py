@@ -90,6 +90,21 @@ def phi1_real(z):
     return p
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def cis(x):
+    """e^{jx} = cos x + j sin x; |x| < 0.25 (a sub-step's rotation) by the Taylor
+    polynomials to x^14 / x^15 (truncation < 1e-21, within an ulp of libm's; a third
+    of the cost of its sincos call), else by libm."""
+    if abs(x) < 0.25:
+        x2 = x * x
+        c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24 + x2 * (-1.0 / 720 + x2 * (1.0 / 40320 + x2 * (
+            -1.0 / 3628800 + x2 * (1.0 / 479001600 + x2 * (-1.0 / 87178291200)))))))
+        sn = x * (1.0 + x2 * (-1.0 / 6 + x2 * (1.0 / 120 + x2 * (-1.0 / 5040 + x2 * (1.0 / 362880 + x2 * (
+            -1.0 / 39916800 + x2 * (1.0 / 6227020800 + x2 * (-1.0 / 1307674368000))))))))
+        return complex(c, sn)
+    return complex(np.cos(x), np.sin(x))
+
+
 @njit(cache=True, _nrt=False)
 def cmul(a, b):
     """a b for complex a, b without numba's NaN-recovery branches (CPython's algorithm:

@@ -163,6 +163,15 @@ class _ConfigCache:
         self.w = np.zeros((cap, max(nd, 1)), np.int64)
         self.ni = np.zeros(cap, np.int64)
         self.ia = np.zeros((cap, max(ni, 1)), np.int64)
+        # the integrand rows of those channels, packed (fast path): channel a's row is
+        # packed row ip[i, a] (-1: a state square); np rows; IC[i, j, p] the coefficient
+        # of z_j, z = (x, u), in packed row p; nz columns zc with any nonzero coefficient
+        self.ip = np.zeros((cap, max(ni, 1)), np.int64)
+        self.np_ = np.zeros(cap, np.int64)
+        self.nz = np.zeros(cap, np.int64)
+        self.zc = np.zeros((cap, n + m), np.int64)
+        n_rows = len({row for kind, row, _col, _name in self.ch if kind != 3})
+        self.IC = np.zeros((cap, n + m, max(n_rows, 1)))
         self.f_ok = np.zeros(cap, np.int64)
         self.f_h = np.zeros(cap)
         self.f_om = np.zeros((cap, ngrp))
@@ -176,7 +185,8 @@ class _ConfigCache:
     def arrays(self):
         return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
                 self.Ku,
-                self.cand, self.nw, self.w, self.ni, self.ia, self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
+                self.cand, self.nw, self.w, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
+                self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
 
     def add(self, mask):
         cfg = self.ss.build(mask)
@@ -211,6 +221,22 @@ class _ConfigCache:
         self.w[i, : len(watch)] = watch
         self.ni[i] = len(act)
         self.ia[i, : len(act)] = act
+        rows = []
+        for a, q in enumerate(act):
+            kind, row = self.ch[q][0], self.ch[q][1]
+            if kind == 3:
+                self.ip[i, a] = -1
+                continue
+            if row not in rows:
+                rows.append(row)
+            self.ip[i, a] = rows.index(row)
+        M = np.concatenate((cfg.C[rows], cfg.D[rows]), axis=1)  # (np, n + m)
+        cols = np.flatnonzero(np.any(M != 0.0, axis=0))
+        self.np_[i] = len(rows)
+        self.nz[i] = len(cols)
+        self.zc[i, : len(cols)] = cols
+        self.IC[i, :, :] = 0.0
+        self.IC[i, :, : len(rows)] = M.T
 
     def _make_lists(self, mask, cfg):
         ss = self.ss

@@ -213,7 +213,7 @@ def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     Returns (float, complex, int) lengths of the 1-D arrays ``wf``, ``wc``, ``wi``;
     the complex 3-D ``wg`` has shape (3, max(n, ngrp), max(n, ngrp)).
     """
-    nf = 5 * m + 4 * n + n_out + ngrp + ni + nbus
+    nf = 5 * m + 4 * n + n_out + ngrp + 3 * ni + nbus
     nc = 4 * m + 4 * ngrp + 3 * n
     nw = max(max_iter + 1, 1)
     k = max(n, ngrp, 1)
@@ -238,7 +238,7 @@ def run_kernel(
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
     hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_sn, c_si, c_sv, c_P, c_Kx, c_Ku, c_cand,
-    c_nw, c_w, c_ni, c_ia, f_ok, f_h, f_om, f_Phi, f_Gam,
+    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
     # settings
@@ -283,9 +283,14 @@ def run_kernel(
     o += n_out
     theta_ref = wf[o:o + ngrp]
     o += ngrp
-    ybuf = wf[o:o + ni]  # integrand rows at the end of the last sub-step
-    o += ni
     bus_b = wf[o:o + bus.shape[0]]  # bus signals before a block sample
+    o += bus.shape[0]
+    # the packed integrand rows (fast path) at the start, middle and end of a sub-step
+    Y0 = wf[o:o + ni]
+    o += ni
+    Ym = wf[o:o + ni]
+    o += ni
+    Y1 = wf[o:o + ni]
     o = 0
     U = wc[o:o + m]
     o += m
@@ -344,8 +349,8 @@ def run_kernel(
     # every 64 sub-steps and after located crossings (rounding drift < 1e-14)
     eth_ok = ist[I_ETH_OK] == 1
     nrot = ist[I_NROT]
-    # ybuf holds the integrand rows at the present instant for configuration ybuf_ci
-    # (-1: invalid); the next sub-step's start values are the last one's end values
+    # Y1 holds the packed integrand rows at the present instant for configuration
+    # ybuf_ci (-1: invalid); the next sub-step's start values are the last one's end values
     ybuf_ci = ist[I_YBUF_CI]
 
     while True:
@@ -1121,28 +1126,51 @@ def run_kernel(
                      Uh, xm, x1, um, u1)
         # Simpson integrals over [t, t + tau]; only the channels that can be nonzero in
         # this configuration (c_ia), a device row shared by int i and int i^2
-        if ni > 0 and tau > 0.0:
-            nia = c_ni[ci] if fast == 1 else ni
-            reuse = fast == 1 and ybuf_ci == ci
+        if ni > 0 and tau > 0.0 and fast == 1:
+            # fast path: the configuration's distinct integrand rows, packed (c_np rows,
+            # coefficients c_IC[ci, j, p] of z = (x, u) over its nonzero columns c_zc),
+            # evaluated together column by column -- the same sums in the same order as
+            # the sparse rows, in loops over p that vectorise; the start values are the
+            # last sub-step's end values within one configuration
+            npk = c_np[ci]
+            reuse = ybuf_ci == ci
+            for p in range(npk):
+                if reuse:
+                    Y0[p] = Y1[p]
+                else:
+                    Y0[p] = 0.0
+                Ym[p] = 0.0
+                Y1[p] = 0.0
+            for jj in range(c_nz[ci]):
+                j = c_zc[ci, jj]
+                if j < n:
+                    z0, zm, z1 = x[j], xm[j], x1[j]
+                else:
+                    z0, zm, z1 = u0[j - n], um[j - n], u1[j - n]
+                if reuse:
+                    for p in range(npk):
+                        c = c_IC[ci, j, p]
+                        Ym[p] += c * zm
+                        Y1[p] += c * z1
+                else:
+                    for p in range(npk):
+                        c = c_IC[ci, j, p]
+                        Y0[p] += c * z0
+                        Ym[p] += c * zm
+                        Y1[p] += c * z1
             w6 = tau / 6.0
-            last_r = -1
-            ya = 0.0
-            ym = 0.0
-            yb = 0.0
-            for a in range(nia):
-                q = c_ia[ci, a] if fast == 1 else a
-                ir = int_row[q]
+            for a in range(c_ni[ci]):
+                q = c_ia[ci, a]
                 kq = int_kind[q]
                 if kq == 3:
                     # square of a state (inductor current): int_row is the state index
+                    ir = int_row[q]
                     acc[q] += w6 * (x[ir] * x[ir] + 4.0 * xm[ir] * xm[ir] + x1[ir] * x1[ir])
                     continue
-                if ir != last_r:
-                    ya = ybuf[q] if reuse else _row(c_sn, c_si, c_sv, ci, ir, x, u0)
-                    ym = _row(c_sn, c_si, c_sv, ci, ir, xm, um)
-                    yb = _row(c_sn, c_si, c_sv, ci, ir, x1, u1)
-                    last_r = ir
-                ybuf[q] = yb
+                p = c_ip[ci, a]
+                ya = Y0[p]
+                ym = Ym[p]
+                yb = Y1[p]
                 if kq == 0:
                     acc[q] += w6 * (ya + 4.0 * ym + yb)
                 elif kq == 1:
@@ -1151,6 +1179,31 @@ def run_kernel(
                     kk = int_in[q]
                     acc[q] += w6 * (ya * u0[kk] + 4.0 * ym * um[kk] + yb * u1[kk])
             ybuf_ci = ci
+        elif ni > 0 and tau > 0.0:
+            # general path (the reference of the tests): every channel, its row sparse
+            w6 = tau / 6.0
+            last_r = -1
+            ya = 0.0
+            ym = 0.0
+            yb = 0.0
+            for q in range(ni):
+                ir = int_row[q]
+                kq = int_kind[q]
+                if kq == 3:
+                    acc[q] += w6 * (x[ir] * x[ir] + 4.0 * xm[ir] * xm[ir] + x1[ir] * x1[ir])
+                    continue
+                if ir != last_r:
+                    ya = _row(c_sn, c_si, c_sv, ci, ir, x, u0)
+                    ym = _row(c_sn, c_si, c_sv, ci, ir, xm, um)
+                    yb = _row(c_sn, c_si, c_sv, ci, ir, x1, u1)
+                    last_r = ir
+                if kq == 0:
+                    acc[q] += w6 * (ya + 4.0 * ym + yb)
+                elif kq == 1:
+                    acc[q] += w6 * (ya * ya + 4.0 * ym * ym + yb * yb)
+                else:
+                    kk = int_in[q]
+                    acc[q] += w6 * (ya * u0[kk] + 4.0 * ym * um[kk] + yb * u1[kk])
         for j in range(n):
             if not np.isfinite(x1[j]):
                 fst[F_ERR_T] = t

@@ -214,7 +214,7 @@ def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     the complex 3-D ``wg`` has shape (3, max(n, ngrp), max(n, ngrp)).
     """
     nf = 5 * m + 4 * n + n_out + ngrp + 3 * ni + nbus
-    nc = 4 * m + 4 * ngrp + 3 * n
+    nc = 5 * m + 4 * ngrp + 3 * n
     nw = max(max_iter + 1, 1)
     k = max(n, ngrp, 1)
     return nf, nc, nw, (3, k, k)
@@ -300,6 +300,8 @@ def run_kernel(
     o += m
     in_c = wc[o:o + m]
     o += m
+    in_u = wc[o:o + m]  # e^{j(phase - pi/2)} of every sine input
+    o += m
     eth = wc[o:o + ngrp]
     o += ngrp
     R = wc[o:o + ngrp]
@@ -318,12 +320,13 @@ def run_kernel(
     wu = wg[2, :ngrp, :n]
     seen = wi[0:max_iter + 1]
     for k in range(m):
+        in_u[k] = np.exp(1j * (in_phase[k] - 0.5 * np.pi)) if in_kind[k] == 2 or in_kind[k] == 4 else 0.0
         if in_kind[k] == 2:
             # amp sin(theta + phase) = Re(amp e^{j(theta + phase - pi/2)})
-            in_c[k] = in_amp[k] * np.exp(1j * (in_phase[k] - 0.5 * np.pi))
+            in_c[k] = in_amp[k] * in_u[k]
         elif in_kind[k] == 4:
             omega[in_group[k]] = bus[in_signal[k]]
-            in_c[k] = in_amp[k] * bus[in_signal[k]] * np.exp(1j * (in_phase[k] - 0.5 * np.pi))
+            in_c[k] = in_amp[k] * bus[in_signal[k]] * in_u[k]
         else:
             in_c[k] = 0.0
     # theta_g(t) = theta_g(t_ref) + omega_g (t - t_ref): no accumulated rounding; t_ref and
@@ -711,7 +714,7 @@ def run_kernel(
                     continue
                 g = in_group[k]
                 w_new = bus[in_signal[k]]
-                a_new = in_amp[k] * w_new * np.exp(1j * (in_phase[k] - 0.5 * np.pi))
+                a_new = in_amp[k] * w_new * in_u[k]
                 if w_new != omega[g] or a_new != in_c[k]:
                     if w_new != omega[g]:
                         for g2 in range(ngrp):

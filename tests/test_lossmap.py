@@ -187,6 +187,50 @@ def test_plan_flags_points_the_drives_cannot_reach(sc):
     assert plan_point(sc, "conventional", 2000, 40, 12000)["i_d_ref"] == 0.0
 
 
+def test_dual_plan_keeps_both_inverters_within_the_margin_and_flags_only_braking_at_speed(sc):
+    """Every planned dual node (the chord split) keeps both inverters within v_margin of
+    their limits; only braking at high speed (no split with P_fc >= 0) and the voltage
+    limit are flagged. The simulated controller splits by the same rule at its own, full
+    limits, so it runs the planned FC power with a vector no more turned than planned."""
+    from pwlsim.studies._lossmap import DEFAULT_GRID
+
+    g = LossMapGrid.from_any(DEFAULT_GRID)
+    lim = 0.95 * sc.converters.m_max
+    split, volt = set(), set()
+    for (_, _, _, n, T, P) in g.nodes():
+        p = plan_point(sc, "dual_inverter", n, T, P)
+        if p["status"] == "split_limit":
+            split.add((n, T))
+            continue
+        if p["status"] == "voltage_limit":
+            volt.add((n, T))
+            continue
+        assert p["m_fc_planned"] <= lim * (1 + 1e-9) and p["m_bat_planned"] <= lim * (1 + 1e-9), (n, T, P, p)
+        assert p["p_fc_ref"] >= 0.0
+        if p["status"] == "ok":
+            assert p["p_fc_ref"] == P
+        elif p["status"] == "fc_limited":
+            assert p["p_fc_ref"] < P
+        else:
+            assert p["status"] == "fc_forced" and p["p_fc_ref"] > P
+    assert split and all(T < 0 and n >= 3000 for (n, T) in split), split
+    assert volt <= {(6100.0, 125.0)}, volt
+    # light load at high speed: the FC vector turned off the current axis (flagged before
+    # the chord split), with no more field weakening than at the node's own FC power
+    p = plan_point(sc, "dual_inverter", 6100, 10, 3500)
+    assert p["status"] in USABLE and p["fc_angle_planned_rad"] < -0.5 and p["p_fc_ref"] > 3000
+
+
+def test_dual_point_with_a_turned_fc_vector_reaches_its_torque_and_fc_power(tmp_path, sc):
+    grid = {"speed_rpm": [6100.0], "torque": [10.0], "p_fc": [3500.0]}
+    lm = run_loss_map(sc, grid, tmp_path, scheduler="synchronous", progress=False, settings=SHORT,
+                      systems=("dual_inverter",))
+    (rec,) = [r for r in lm.records if r["system"] == "dual_inverter"]
+    assert lm.status["dual_inverter"][0, 0, 0] in USABLE, rec
+    assert rec["measured"]["torque_Nm"] == pytest.approx(10.0, abs=1.5)
+    assert rec["measured"]["p_fc_W"] == pytest.approx(rec["measured"]["p_fc_ref_W"], rel=0.05)
+
+
 def _analytic_as_simulated(sc, grid):
     """A map whose 'simulated' values are the analytic ones (usable where the plan says)."""
     g = LossMapGrid.from_any(grid)

@@ -83,14 +83,6 @@ def _spwm_ref(par, bus, phase, t):
     return _ref_sine(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, phase, t)
 
 
-@njit(cache=True, _nrt=False, inline="always")
-def zero_sequence_minmax(r):
-    """In place: r_x -= (max(r) + min(r)) / 2 (extends the linear range to m = 2/sqrt(3))."""
-    z = 0.5 * (max(r[0], max(r[1], r[2])) + min(r[0], min(r[1], r[2])))
-    for x in range(3):
-        r[x] -= z
-
-
 @njit(cache=True, _nrt=False)
 def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
     """Instant in [ta, tb] where the sine reference meets the carrier (Illinois).

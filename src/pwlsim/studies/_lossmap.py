@@ -18,22 +18,23 @@ limit — 0 below base speed, the field-weakening current above it (the analytic
 tier's operating point, with a margin so the PWM controllers are not at their limit).
 
 * conventional: limit ``m_max V_bat/2``; the boost delivers the node's FC power.
-* dual inverter: limit ``m_max (V_fc + V_bat)/2``.  The simulated controller keeps
-  the FC voltage vector *in phase with the current* (``DualInverterControl``), so
-  ``v_fc = c i/|i|`` with ``c = 2 P_fc/(3|i|) >= 0``; the battery inverter must
-  supply ``|v - v_fc| <= v_margin m_max V_bat/2`` and the FC inverter
-  ``c <= v_margin m_max V_fc(P_fc)/2``.  That fixes the FC powers the simulated drive
-  can run at.  The node's FC power is curtailed to the largest (status
-  ``fc_limited``: the node then holds the curtailed point — what the scenario's
-  default policy ``"curtail"`` does on the cycles; no d-axis injection) or raised to
-  the smallest (``fc_forced``).  Asking the simulated controller for more than its FC
-  inverter passes saturates the FC vector and loses torque control; the plan avoids it.
+* dual inverter: limit ``m_max (V_fc + V_bat)/2``.  The simulated controller
+  (``DualInverterControl``) splits the winding voltage by the analytic tier's chord
+  rule: in the frame of the current, ``v_fc = (c, s)`` with ``c = 2 P_fc/(3|i|)``,
+  ``c`` within the extent of the lens where the FC inverter
+  (``|v_fc| <= v_margin m_max V_fc(P_fc)/2``) and the battery inverter
+  (``|v - v_fc| <= v_margin m_max V_bat/2``) both stay linear, and ``c >= 0`` (the
+  stack cannot absorb); ``s`` is the point of that chord closest to 0, so the FC
+  vector is in phase with the current unless the battery inverter's limit needs it
+  turned.  That fixes the FC powers the simulated drive can run at.  The node's FC
+  power is curtailed to the largest (status ``fc_limited``: the node then holds the
+  curtailed point — what the scenario's default policy ``"curtail"`` does on the
+  cycles; no d-axis injection) or raised to the smallest (``fc_forced``).
 * not simulated, flagged: ``voltage_limit`` (torque beyond the voltage limit even
-  with full field weakening) and, dual, ``split_limit`` (no FC power >= 0 lets the
-  battery inverter supply the rest with the FC vector in phase with the current:
-  braking above ~2800 rpm, where only an FC-absorbing split would do, and light
-  load above ~4300–5000 rpm, where the analytic split of :mod:`._drivetrain` turns
-  the FC vector off the current axis, which the simulated controller does not do).
+  with full field weakening) and, dual, ``split_limit`` (no FC power >= 0 keeps both
+  inverters linear: braking at high speed, where only an FC-absorbing split would
+  do).  Until session 4 the plan (and the controller) kept the FC vector in phase
+  with the current, which also flagged light load above ~4300–5000 rpm.
 
 *Simulation* (:func:`simulate_point`): closed loop from the planned steady state
 (phase currents, stack voltage on its PWL curve, boost current) for ``t_settle``
@@ -138,7 +139,7 @@ __all__ = [
 ]
 
 #: Bump when a change alters the cached point results.
-MAP_VERSION = 1
+MAP_VERSION = 2  # 2: the dual plan with the chord split (session 4)
 SYSTEMS = ("dual_inverter", "conventional")
 #: Default grid (module docstring: trade-off).
 DEFAULT_GRID = {"speed_rpm": (300.0, 1500.0, 3000.0, 4300.0, 5100.0, 6100.0),
@@ -291,7 +292,6 @@ def _fc_vi(sc, P):
 def plan_point(sc: Scenario, system: str, speed_rpm: float, torque: float, p_fc: float, v_margin: float = 0.95):
     """Analytic plan of one point: ``{"status", "i_d_ref", "i_q_ref", "p_fc_ref", ...}`` (module docstring)."""
     from ..machines import steady_state_point
-    from ._drivetrain import motor_voltage
 
     m, mm = sc.motor, sc.converters.m_max
     w = _omega_m(speed_rpm)
@@ -310,50 +310,103 @@ def plan_point(sc: Scenario, system: str, speed_rpm: float, torque: float, p_fc:
     def r_a_at(P):  # FC inverter voltage range at the stack voltage of power P
         return 0.5 * v_margin * mm * float(_fc_vi(sc, P)[0])
 
-    # field weakening (i_d) from the total limit at the open-circuit voltage (largest range)
-    mp = steady_state_point(m, w, torque, r_a_at(0.0) + r_b)
-    i_d = float(mp.i_d)
+    # field weakening (i_d) at the total limit with the stack voltage of the node's FC
+    # power, as the analytic tier (at the open-circuit voltage the lens of splits would
+    # vanish at every FC power > 0 wherever field weakening is active). Where that leaves
+    # no linear split at any FC power >= 0, the weakest field weakening that does, found
+    # between it and the one at the stack's rated power (the FC inverter's smallest range)
+    def plan_at(P_fw):
+        mp = steady_state_point(m, w, torque, r_a_at(P_fw) + r_b)
+        if not bool(mp.feasible):
+            return None
+        return _dual_plan(sc, m, w, float(mp.i_d), i_q, P_req, r_b, r_a_at, V_bat)
+
+    plan = plan_at(P_req)
+    if plan is not None and plan["status"] != "split_limit":
+        return plan
+    P_hi = max(float(sc.fuel_cell.P_rated), P_req)
+    top = plan_at(P_hi)
+    if top is not None and top["status"] != "split_limit":
+        P_lo = P_req
+        for _ in range(12):  # (P_rated - P_req) / 4096: ~20 W
+            P_mid = 0.5 * (P_lo + P_hi)
+            p_mid = plan_at(P_mid)
+            if p_mid is not None and p_mid["status"] != "split_limit":
+                P_hi, top = P_mid, p_mid
+            else:
+                P_lo = P_mid
+        return top
+    if plan is not None or top is not None:
+        return plan if plan is not None else top
+    # reachable, if at all, only at the open-circuit voltage: no FC power can pass
+    p0 = plan_at(0.0)
+    note = ("torque beyond the voltage limit at this speed" if p0 is None else
+            "torque reachable only at the stack's open-circuit voltage, where no FC power can pass")
+    return {"status": "voltage_limit", "i_d_ref": p0["i_d_ref"] if p0 else 0.0, "i_q_ref": i_q,
+            "p_fc_ref": P_req, "note": note}
+
+
+def _dual_plan(sc, m, w, i_d, i_q, P_req, r_b, r_a_at, V_bat):
+    """The dual drive's split at one field-weakening current (plan_point)."""
+    from ._drivetrain import chord_bounds, chord_point, motor_voltage
+
     fail = {"i_d_ref": i_d, "i_q_ref": i_q, "p_fc_ref": P_req}
-    if not bool(mp.feasible):
-        return {"status": "voltage_limit", **fail, "note": "torque beyond the voltage limit at this speed"}
     v_d, v_q = motor_voltage(m, w, i_d, i_q)
     I = math.hypot(i_d, i_q)
-    # FC vector in phase with the current (the simulated controller): v_fc = c i/|i|, c >= 0 (P_fc >= 0);
-    # battery: |v - v_fc| <= r_b  ->  c in [v_i - h, v_i + h]; FC: c <= r_a(V_fc(P_fc = 3/2 c I))
+    V_fc0 = float(_fc_vi(sc, 0.0)[0])
     if I < 1e-9:
-        v_i, v_j = 0.0, math.hypot(v_d, v_q)
-    else:
-        v_i = (v_d * i_d + v_q * i_q) / I
-        v_j = (-v_d * i_q + v_q * i_d) / I
-    h = math.sqrt(max(r_b * r_b - v_j * v_j, 0.0))
-    lo, c_bat_hi = max(0.0, v_i - h), v_i + h
+        # no current: no power can pass whatever the split; the controller puts both
+        # vectors along v with equal modulation (its zero-current split)
+        r_a0 = r_a_at(0.0)
+        v = math.hypot(v_d, v_q)
+        status, note = ("fc_limited", "no current: no FC power") if P_req > 0.0 else ("ok", "")
+        return {"status": status, "i_d_ref": i_d, "i_q_ref": i_q, "p_fc_ref": 0.0, "V_fc_planned": V_fc0,
+                "m_fc_planned": v * r_a0 / (r_a0 + r_b) / (0.5 * V_fc0),
+                "m_bat_planned": v * r_b / (r_a0 + r_b) / (0.5 * V_bat), "note": note}
+    # The simulated controller's split (DualInverterControl, the analytic tier's chord
+    # rule): in the frame of the current, v_fc = (c, s) with P_fc = 3/2 c I; c within the
+    # extent [c_lo, c_hi] of the lens A ∩ B (A: |v_fc| <= r_a(V_fc(P_fc)), B: the battery
+    # inverter's |v - v_fc| <= r_b) and c >= 0 (the stack cannot absorb); s the point of
+    # the chord closest to 0 (in phase with the current where the battery allows it).
+    v_i = (v_d * i_d + v_q * i_q) / I
+    v_j = (-v_d * i_q + v_q * i_d) / I
 
-    def hi(c):
-        return min(r_a_at(1.5 * c * I), c_bat_hi)
+    def bounds(c):  # lens extent with the FC inverter's range at the power of c
+        lo, hi = chord_bounds(v_i, v_j, r_a_at(1.5 * c * I), r_b)
+        return float(lo), float(hi)
 
-    if abs(v_j) > r_b or lo > hi(lo) * (1.0 + 1e-12):
+    lo0, hi0 = bounds(0.0)
+    c_min = max(0.0, lo0)
+    for _ in range(30):  # smallest c >= 0 inside its own lens (r_a shrinks as c grows)
+        c_new = max(0.0, bounds(c_min)[0])
+        if abs(c_new - c_min) <= 1e-12 * max(1.0, c_min):
+            break
+        c_min = c_new
+    lo_min, hi_min = bounds(c_min)
+    if not (hi0 >= c_min and lo_min <= c_min * (1.0 + 1e-9) + 1e-12 and hi_min >= c_min * (1.0 - 1e-12)):
         return {"status": "split_limit", **fail,
-                "note": "with the FC vector in phase with the current (the simulated controller) the battery "
-                        "inverter cannot supply the rest at any FC power >= 0 (the analytic split turns the "
-                        "FC vector)"}
-    c_lo, c_hi = lo, max(lo, hi(lo))  # largest c with c <= hi(c): hi decreases with c
+                "note": "no FC power >= 0 keeps both inverters linear (braking at high speed: only an "
+                        "FC-absorbing split would)"}
+    c_lo, c_hi = c_min, max(c_min, hi0)  # largest c with c <= c_hi(c): c_hi decreases with c
     for _ in range(60):
         mid = 0.5 * (c_lo + c_hi)
-        c_lo, c_hi = (mid, c_hi) if mid <= hi(mid) else (c_lo, mid)
+        c_lo, c_hi = (mid, c_hi) if mid <= bounds(mid)[1] else (c_lo, mid)
     c_star = c_lo
-    c_req = (2.0 * P_req / (3.0 * I) if I >= 1e-9 else (math.inf if P_req > 0 else 0.0))
-    c = min(max(c_req, lo), c_star)
-    P_ref = 1.5 * c * I
+    c_req = 2.0 * P_req / (3.0 * I)
+    c = min(max(c_req, c_min), c_star)
+    P_ref = P_req if c == c_req else 1.5 * c * I
     if c < c_req * (1.0 - 1e-9):
-        status, note = "fc_limited", f"FC power curtailed to {P_ref:.0f} W (FC inverter limit)"
+        status, note = "fc_limited", f"FC power curtailed to {P_ref:.0f} W (the lens of linear splits)"
     elif c > c_req * (1.0 + 1e-9) + 1e-12:
         status, note = "fc_forced", f"FC power raised to {P_ref:.0f} W (battery inverter limit)"
     else:
         status, note = "ok", ""
     V_fc = float(_fc_vi(sc, P_ref)[0])
-    m_bat = math.hypot(v_i - c, v_j) / (0.5 * V_bat)
+    s_fc = float(chord_point(v_i, v_j, r_a_at(P_ref), r_b, c))
+    m_bat = math.hypot(v_i - c, v_j - s_fc) / (0.5 * V_bat)
     return {"status": status, "i_d_ref": i_d, "i_q_ref": i_q, "p_fc_ref": P_ref, "V_fc_planned": V_fc,
-            "m_fc_planned": c / (0.5 * V_fc), "m_bat_planned": m_bat, "note": note}
+            "m_fc_planned": math.hypot(c, s_fc) / (0.5 * V_fc), "m_bat_planned": m_bat,
+            "fc_angle_planned_rad": math.atan2(s_fc, c), "note": note}
 
 
 def analytic_node_losses(sc: Scenario, system: str, speed_rpm, torque, p_fc, readings=None) -> dict:

@@ -6,7 +6,10 @@ caller, small vectors are tuples), and every array they see is owned by the
 caller for the whole call, so the counts would only ever go up and down again --
 two atomic operations per array argument of every call and per view, which were
 ~8 % of a drive-cycle run (``benchmarks/README.md``). A kernel function that
-allocated would fail to compile, not misbehave.
+allocated would fail to compile, not misbehave. ``_nrt`` is a numba compiler flag
+(``numba.core.options.TargetOptions``), not part of its documented API: should a numba
+release drop it, removing it from the decorators restores the counted build (same
+results, ~8 % slower).
 """
 
 from ._stamp import kernel_sources, refresh_numba_cache

@@ -443,8 +443,48 @@ def task_cold(a):
                 import_s=t_imp, first_simulate_s=w, in_process_total_s=total)
 
 
+def task_yardstick(a):
+    """The host's speed now, on fixed workloads that do not involve pwlsim.
+
+    The benchmark hosts are shared: a neighbour on the same physical core slowed
+    identical runs by up to 1.7x within one session (benchmarks/README.md,
+    session 5). A run records this yardstick at its start, middle and end, so a
+    reader can tell a slow host from a slow pwlsim. Minima of ``repeats``.
+    """
+    from numba import njit
+
+    @njit(cache=False)
+    def numba_loop(n):
+        # scalar complex arithmetic with a dependency chain, as in the kernel
+        z = 0.0j
+        s = 0.0
+        for i in range(n):
+            z = z * (0.999 + 0.001j) + np.exp(-1e-9 * i)
+            s += z.real * 1e-9
+        return s
+
+    def py_loop(n):
+        s = 0
+        for i in range(n):
+            s += i * i
+        return s
+
+    numba_loop(10)
+    rep = a.get("repeats", 5)
+    nb, py = [], []
+    for _ in range(rep):
+        t0 = time.perf_counter()
+        numba_loop(20_000_000)
+        nb.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        py_loop(2_000_000)
+        py.append(time.perf_counter() - t0)
+    return {"when": a.get("when"), "numba_loop_ms": 1e3 * min(nb), "numba_loop_max_ms": 1e3 * max(nb),
+            "python_loop_ms": 1e3 * min(py), "python_loop_max_ms": 1e3 * max(py), "loadavg_1min": os.getloadavg()[0]}
+
+
 TASKS = {"pwlsim": task_pwlsim, "reference": task_reference, "ngspice": task_ngspice,
-         "profile": task_profile, "cold": task_cold}
+         "profile": task_profile, "cold": task_cold, "yardstick": task_yardstick}
 
 if __name__ == "__main__":
     a = json.loads(sys.argv[1])

@@ -13,6 +13,8 @@ from pwlsim.scenario import load_scenario
 from pwlsim.studies import run_cycle
 from pwlsim.studies._cycle_switching import run_cycle_switching
 
+from _worker import task_yardstick  # the host's speed before and after (see _worker.py)
+
 
 def main():
     ap = argparse.ArgumentParser()
@@ -24,11 +26,13 @@ def main():
     ap.add_argument("--system", choices=["conventional", "dual_inverter"], default="conventional")
     a = ap.parse_args()
     sc = load_scenario()
+    yard = [task_yardstick({"when": "before"})]
     t0 = time.perf_counter()
     run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=0.2, system=a.system)  # JIT warm-up (cache load or compile)
     warm = time.perf_counter() - t0
     o = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, pulse_inhibit=not a.no_pulse_inhibit, system=a.system)
     o.pop("_series")
+    yard.append(task_yardstick({"when": "after"}))
     analytic = run_cycle(sc, a.cycle).efficiency(a.system)
     row = {"case": "R4", "tool": "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
                                                          "losses": "extracted (event sink, integrals)",
@@ -36,7 +40,8 @@ def main():
                                                          "pulse_inhibit": o["pulse_inhibit"]},
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
-           "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"], "detail": o}
+           "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"],
+           "host_yardstick": yard, "detail": o}
     text = json.dumps(row, indent=1, default=float)
     print(text)
     if a.json:

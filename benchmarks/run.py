@@ -151,6 +151,7 @@ def main(argv=None):
     R = Runner(tmp, blas1=not args.default_blas_threads, private_cache=not quick)
     ref = lambda name: os.path.join(tmp, f"ref_{name}.npz")  # noqa: E731
     rep = 3
+    yard = [R.spawn({"task": "yardstick", "when": "start"}, keep=False)]
 
     # ---- cold (empty numba cache) and warm start (second process)
     if quick:
@@ -217,6 +218,8 @@ def main(argv=None):
         w2["sim_s_per_wall_s"] = w2["sim_s"] / w2["wall_s"]
         w2["steps_per_s"] = w2["events_per_s"] = None
 
+    yard.append(R.spawn({"task": "yardstick", "when": "after the R1 sweep"}, keep=False))
+
     # ---- HB
     t_hb = 0.2 if quick else 1.0
     log(f"HB pwlsim {t_hb} s")
@@ -266,7 +269,9 @@ def main(argv=None):
         log("profile")
         R.spawn({"task": "profile", "case": "R1", "t_end": 0.1, "dt": 1e-6})
 
+    yard.append(R.spawn({"task": "yardstick", "when": "end"}, keep=False))
     meta = machine_info()
+    meta["host_yardstick"] = yard
     meta["mode"] = "quick" if quick else "full"
     meta["benchmark_wall_s"] = time.perf_counter() - t_start
     summary = summarise(R.rows)

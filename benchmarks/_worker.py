@@ -446,9 +446,8 @@ def task_cold(a):
 def task_yardstick(a):
     """The host's speed now, on fixed workloads that do not involve pwlsim.
 
-    The benchmark hosts are shared: a neighbour on the same physical core slowed
-    identical runs by up to 1.7x within one session (benchmarks/README.md,
-    session 5). A run records this yardstick at its start, middle and end, so a
+    The benchmark hosts are shared: identical runs differed by up to 1.7x within
+    one session, with no steal time recorded (benchmarks/README.md, session 5). A run records this yardstick at its start, middle and end, so a
     reader can tell a slow host from a slow pwlsim. Minima of ``repeats``.
     """
     from numba import njit

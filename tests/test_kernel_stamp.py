@@ -73,6 +73,36 @@ def test_pwlsim_kernel_group_contains_the_kernel_modules():
     assert "_stamp.py" not in names
 
 
+def test_memo_reuses_the_import_graph_until_a_source_changes(tmp_path, monkeypatch):
+    pkg = _fake_pkg(str(tmp_path))
+    want = S.kernel_sources(pkg_root=pkg, pkg_name="fakepkg")
+    assert S.kernel_sources_memo(pkg_root=pkg, pkg_name="fakepkg") == want
+    assert os.path.isfile(os.path.join(pkg, "kernel", "__pycache__", S.MEMO_NAME))
+    walk = S.kernel_sources
+
+    def no_walk(*a, **k):
+        raise AssertionError("the import graph was walked again")
+
+    monkeypatch.setattr(S, "kernel_sources", no_walk)
+    assert S.kernel_sources_memo(pkg_root=pkg, pkg_name="fakepkg") == want  # unchanged tree: reused
+    monkeypatch.setattr(S, "kernel_sources", walk)
+    # a callee starts importing a new numba module: the memo must not hide it
+    _write(os.path.join(pkg, "util", "_d.py"), "from numba import njit\n\n\n@njit(cache=True)\ndef k():\n    return 3\n")
+    with open(os.path.join(pkg, "kernel", "_b.py"), "a") as f:
+        f.write("from fakepkg.util._d import k  # noqa: E402,F401\n")
+    got = [os.path.relpath(p, pkg) for p in S.kernel_sources_memo(pkg_root=pkg, pkg_name="fakepkg")]
+    assert got == [os.path.join("kernel", "_a.py"), os.path.join("kernel", "_b.py"), os.path.join("util", "_c.py"),
+                   os.path.join("util", "_d.py")]
+    # a corrupt memo is ignored and rewritten
+    with open(os.path.join(pkg, "kernel", "__pycache__", S.MEMO_NAME), "w") as f:
+        f.write("{not json")
+    assert [os.path.relpath(p, pkg) for p in S.kernel_sources_memo(pkg_root=pkg, pkg_name="fakepkg")] == got
+
+
+def test_pwlsim_memo_equals_the_walk():
+    assert S.kernel_sources_memo() == S.kernel_sources()
+
+
 def test_refresh_deletes_only_the_group_cache_files_on_a_change(tmp_path, monkeypatch):
     monkeypatch.setattr(S, "cache_dirs", lambda p: [os.path.join(os.path.dirname(p), "__pycache__")])
     pkg = _fake_pkg(str(tmp_path))
@@ -111,7 +141,7 @@ spec = importlib.util.spec_from_file_location("stamp", {stamp!r})
 S = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(S)
 if {use!r}:
-    S.refresh_numba_cache(S.kernel_sources(pkg_root={pkg!r}, pkg_name="fakepkg"), pkg_root={pkg!r})
+    S.refresh_numba_cache(S.kernel_sources_memo(pkg_root={pkg!r}, pkg_name="fakepkg"), pkg_root={pkg!r})
 from fakepkg.kernel._a import f
 print("VALUE", f())
 """

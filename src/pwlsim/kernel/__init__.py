@@ -12,12 +12,12 @@ release drop it, removing it from the decorators restores the counted build (sam
 results, ~8 % slower).
 """
 
-from ._stamp import kernel_sources, refresh_numba_cache
+from ._stamp import kernel_sources_memo, refresh_numba_cache
 
 # numba's cache=True does not notice edits of a callee's module: drop every cached
 # kernel function when any kernel source changed, before numba can load them.
 try:
-    refresh_numba_cache(kernel_sources())
+    refresh_numba_cache(kernel_sources_memo())
 except Exception:  # pragma: no cover - never block the import; at worst a stale cache
     pass
 

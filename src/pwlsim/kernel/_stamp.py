@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import json
 import os
 import re
 
-__all__ = ["STAMP_NAME", "kernel_sources", "sources_hash", "cache_dirs", "refresh_numba_cache"]
+__all__ = ["STAMP_NAME", "kernel_sources", "kernel_sources_memo", "sources_hash", "cache_dirs", "refresh_numba_cache"]
 
 STAMP_NAME = "pwlsim_kernel_sources.sha256"
+MEMO_NAME = "pwlsim_kernel_sources.json"
 _PKG_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # .../pwlsim
 _PKG_NAME = "pwlsim"
 #: a module "uses numba" when it decorates a function with one of numba's compilers
@@ -100,6 +102,55 @@ def kernel_sources(pkg_root=_PKG_ROOT, start="kernel", pkg_name=_PKG_NAME):
                     out.append(p)
         except OSError:
             pass
+    return out
+
+
+def _tree_signature(pkg_root):
+    """SHA-256 of (relative name, mtime_ns, size) of every ``.py`` file under pkg_root."""
+    rows = []
+    for d, dirs, files in os.walk(pkg_root):
+        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+        for fn in files:
+            if fn.endswith(".py"):
+                p = os.path.join(d, fn)
+                st = os.stat(p)
+                rows.append(f"{os.path.relpath(p, pkg_root)}\0{st.st_mtime_ns}\0{st.st_size}")
+    return hashlib.sha256("\n".join(sorted(rows)).encode()).hexdigest()
+
+
+def kernel_sources_memo(pkg_root=_PKG_ROOT, start="kernel", pkg_name=_PKG_NAME, memo_name=MEMO_NAME):
+    """:func:`kernel_sources`, remembered across processes while no source file changes.
+
+    Walking the import graph parses every reachable module (~0.1 s, most of
+    ``import pwlsim``'s own time). The list is stored beside the in-tree cache
+    (``<start>/__pycache__/<memo_name>``) with a signature of every ``.py`` file's
+    name, modification time and size under pkg_root, and reused while the
+    signature matches (an os.walk and a stat per file). Any edit, added or removed
+    module changes the signature and the graph is walked again. The memo only
+    replaces the walk: :func:`refresh_numba_cache` still hashes the contents. Where
+    the tree is read-only the walk runs every time, as before.
+    """
+    try:
+        sig = _tree_signature(pkg_root)
+    except OSError:
+        return kernel_sources(pkg_root, start, pkg_name)
+    memo = os.path.join(pkg_root, start, "__pycache__", memo_name)
+    try:
+        with open(memo, encoding="utf-8") as f:
+            data = json.load(f)
+        if data.get("signature") == sig and data.get("start") == start and data.get("pkg_name") == pkg_name:
+            out = [os.path.join(pkg_root, *r.split("/")) for r in data["sources"]]
+            if all(os.path.isfile(p) for p in out):
+                return out
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    out = kernel_sources(pkg_root, start, pkg_name)
+    try:
+        os.makedirs(os.path.dirname(memo), exist_ok=True)
+        rel = [os.path.relpath(p, pkg_root).replace(os.sep, "/") for p in out]
+        _write_atomic(memo, json.dumps({"signature": sig, "start": start, "pkg_name": pkg_name, "sources": rel}))
+    except OSError:
+        pass
     return out
 
 

@@ -113,6 +113,19 @@ def _r1(t_end=4e-3):
     return c, ctl, ["I(M.La)", "I(M.Lb)", "V(a,b)"], x0
 
 
+def _r1_dead_time(t_end=4e-3):
+    """R1 with 1 us dead time: half of the edge instants leave the configuration as it
+    is (a transistor gated off or on beside its conducting antiparallel diode)."""
+    c, ctl, probes, x0 = _r1(t_end)
+    s = ctl[0]
+    return c, [SPWM3(s.inverter, s.f_c, s.m, s.f_e, theta0=s.theta0, dead_time=1e-6)], probes, x0
+
+
+def _legs_dead_time():
+    c, ctl, probes, x0 = _legs()
+    return c, [SPWM3("inv", 2e3, 0.8, 50.0, dead_time=20e-6)], probes, x0
+
+
 def _lc_buck():
     """Buck with an LC output filter (complex eigenvalues) and a free-wheeling diode, DCM at start."""
     c = buck(Vin=48.0, L=47e-6, C=22e-6, R=3.0, R_L=0.01, R_esr=0.02)
@@ -152,7 +165,24 @@ CASES = {
     "r1-0.7us": (_r1, 2e-3, 0.7e-6),  # a step that does not divide the carrier period
     "lc-buck": (_lc_buck, 2e-3, 1e-6),
     "current-fed-legs": (_legs, 0.02, 2e-6),
+    "r1-dead-time": (_r1_dead_time, 4e-3, 1e-6),
+    "current-fed-legs-dead-time": (_legs_dead_time, 0.02, 2e-6),
 }
+
+
+def test_gate_only_instants_skip_the_iteration_on_the_fast_path():
+    """With dead time, the fast path resolves the instants where only gates change
+    beside a conducting diode without the consistency iteration (the events and the
+    results are those of the general path: test_fast_path_matches_general_path)."""
+    c, ctl, probes, x0 = _r1_dead_time()
+    kw = dict(t_end=4e-3, dt=1e-6, controls=ctl, probes=probes, x0=x0)
+    simulate(c, **kw)  # every configuration built: no iteration restarts after a return to Python
+    fast = simulate(c, **kw)
+    slow = simulate(c, settings={"fast_path": False}, **kw)
+    assert fast.stats["configurations_built"] == slow.stats["configurations_built"] == 0
+    assert fast.stats["events"] == slow.stats["events"]
+    # of ~4 edge instants per leg and carrier period, 2 leave the configuration as it is
+    assert fast.stats["consistency_iterations"] < 0.85 * slow.stats["consistency_iterations"]
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

@@ -31,8 +31,11 @@ Fast paths (``fast = 1``; ``fast = 0`` is the general path everywhere, the
 reference of the tests): per configuration only the devices whose checked
 quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
-values are the last sub-step's end values, and an instant where no gate and no
-bus signal changes skips the consistency iteration. The phase of sinusoidal
+values are the last sub-step's end values, an instant where no gate and no
+bus signal changes skips the consistency iteration, and so does one where only
+gates changed without taking the gate of a conducting device, once no transistor
+whose gate came on is forward-biased (the dead-time edges beside a conducting
+diode: about a third of a drive cycle's edge instants). The phase of sinusoidal
 inputs is ``theta_g(t) = theta_g(t_call) + omega_g (t - t_call)``, not a running
 sum. Nothing is allocated per call but the one-element edge counter: the caller
 passes the scratch arrays (:func:`scratch_sizes`).
@@ -697,6 +700,8 @@ def run_kernel(
                 for b in range(nbus):
                     bus_b[b] = bus[b]
             changed_any = False
+            other_changed = False  # a bus signal or a source amplitude/frequency changed
+            touched = 0  # bit g: gate g changed at this instant
             for b in range(nb):
                 while blk_next[b] <= t + eps_t:
                     nxt = block_sample(blk_kind[b], blk_par[b], blk_st[b], t, y, bus, eq)
@@ -726,6 +731,7 @@ def run_kernel(
                     in_c[k] = a_new
                     ybuf_ci = -1
                     changed_any = True
+                    other_changed = True
             # apply due edges in time order
             mask = ist[I_MASK]
             while True:
@@ -739,6 +745,10 @@ def run_kernel(
                 v = int(eq[best, 2])
                 if gate[g] != v:
                     changed_any = True
+                    if g < 63:
+                        touched |= 1 << g
+                    else:
+                        other_changed = True  # (no bit for it: the full iteration)
                 gate[g] = v
                 # remove it keeping the queue in insertion order: edges due at the same
                 # instant apply in the order they were pushed (a leg's "off, then on")
@@ -760,10 +770,35 @@ def run_kernel(
                 for b in range(nbus):
                     if bus[b] != bus_b[b]:
                         changed_any = True
+                        other_changed = True
             if fast == 1 and not changed_any:
                 # no gate and no bus signal changed (e.g. an edge re-asserting a gate):
                 # the configuration stays consistent, no iteration needed
                 continue
+            if fast == 1 and not other_changed and mask == ist[I_MASK]:
+                # only gates changed and no conducting device lost its gate (a transistor
+                # gated off while its antiparallel diode conducts, or gated on beside it):
+                # the configuration, the state and the inputs are those of the consistent
+                # sub-step end, so the iteration could only turn on a transistor whose gate
+                # came on now, if its voltage exceeds the threshold. Check those alone.
+                # (Not where a constraint is a cutset of current sources only: the
+                # iteration's look-ahead at their zero crossings may need the new gate.)
+                quiet = True
+                for c in range(c_flags[ci, 3]):
+                    if c_flags[ci, 4 + c] == 1:
+                        quiet = False
+                if quiet:
+                    for d in range(nd):
+                        if dev_kind[d] != DEV_T or (mask >> d) & 1:
+                            continue
+                        gd = dev_gate[d]
+                        if gate[gd] == 1 and (touched >> gd) & 1:
+                            v_d = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[d]
+                            if v_d > v_tol:
+                                quiet = False
+                                break
+                if quiet:
+                    continue
             ist[I_MASK_BEFORE] = ist[I_MASK]
             ist[I_MASK] = mask
             ist[I_PENDING] = 1

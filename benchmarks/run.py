@@ -47,6 +47,45 @@ TARGETS = {"R1_sim_s_per_wall_s": 30.0, "ngspice_ratio": 1e4, "warm_start_s": 1.
            "R4_wall_s": {"urban": 180.0, "highway": 120.0}}
 
 
+_FLOOR_MOD = """\
+from numba import njit
+
+
+@njit(cache=True)
+def total(x):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i]
+    return s
+"""
+
+
+def numba_floor(R, tmp, repeats):
+    """The warm start of the smallest numba program: a new process that imports numpy
+    and numba and calls one cached ``@njit`` function once (numba's registries load at
+    that first call, and their BLAS check imports ``scipy.linalg``). No pwlsim: the part
+    of pwlsim's warm start that any numba-based program pays on this host."""
+    d = os.path.join(tmp, "floor")
+    os.makedirs(d, exist_ok=True)
+    with open(os.path.join(d, "_floor_mod.py"), "w") as f:
+        f.write(_FLOOR_MOD)
+    code = f"import sys; sys.path.insert(0, {d!r}); import numpy as np; import _floor_mod as m; m.total(np.ones(3))"
+    walls = []
+    for k in range(repeats + 1):  # the first populates the cache
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=R.env, timeout=600)
+        if p.returncode != 0:
+            raise RuntimeError(f"numba floor failed: {(p.stderr or '').strip().splitlines()[-1:]}")
+        if k > 0:
+            walls.append(time.perf_counter() - t0)
+    w = float(np.median(walls))
+    return {"case": "R1", "tool": "numba-floor", "sim_s": 0.0, "wall_s": w, "sim_s_per_wall_s": None,
+            "steps_per_s": None, "events_per_s": None, "i1_rel_err": None, "ripple_rel_err": None,
+            "peak_rss_MB": None, "walls_s": walls,
+            "settings": f"new process: import numpy, numba; one call of a cached @njit function (no pwlsim); "
+                        f"median of {repeats}: the floor of any numba program's warm start on this host"}
+
+
 def log(msg):
     print(f"[bench {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
@@ -183,6 +222,7 @@ def main(argv=None):
     wrow["settings"] += f"; median of {len(warm)} processes"
     wrow["walls_s"] = [r["total_process_wall_s"] for r in warm]
     R.rows.append(wrow)
+    R.rows.append(numba_floor(R, tmp, 1 if quick else 3))
 
     # ---- R1 reference and convergence
     if quick:
@@ -439,6 +479,10 @@ def summarise(rows):
     if w:
         s["warm_start_s"] = w["wall_s"]
         s["target_warm_start_1p5s"] = w["wall_s"] <= TARGETS["warm_start_s"]
+        fl = _pick(rows, "R1", "numba-floor")
+        if fl:
+            s["numba_floor_s"] = fl["wall_s"]
+            s["warm_start_above_numba_floor_s"] = w["wall_s"] - fl["wall_s"]
     for case in ("R1-match", "HB-match"):
         pw = _pick(rows, case, "pwlsim", dt=1e-6, sim_s=0.1 if case == "R1-match" else 1.0)
         ng = [r for r in rows if r.get("case") == case and r.get("tool") == "ngspice" and r.get("wall_s")]

@@ -26,7 +26,6 @@ import json
 import os
 from dataclasses import dataclass, field
 
-import h5py
 import numpy as np
 
 from ._errors import ResultFileError
@@ -110,6 +109,8 @@ class ResultWriter:
         d = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(d):
             raise ResultFileError(f"output directory {d!r} does not exist")
+        import h5py  # (at first use: ~40 ms of import pwlsim, not needed to simulate)
+
         try:
             self.f = h5py.File(self.tmp, "w")
         except OSError as exc:
@@ -208,6 +209,8 @@ def load_result(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         raise ResultFileError(f"no such result file: {path!r}")
+    import h5py
+
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != FORMAT:

@@ -181,8 +181,9 @@ def test_gate_only_instants_skip_the_iteration_on_the_fast_path():
     slow = simulate(c, settings={"fast_path": False}, **kw)
     assert fast.stats["configurations_built"] == slow.stats["configurations_built"] == 0
     assert fast.stats["events"] == slow.stats["events"]
-    # of ~4 edge instants per leg and carrier period, 2 leave the configuration as it is
-    assert fast.stats["consistency_iterations"] < 0.85 * slow.stats["consistency_iterations"]
+    # 1222 against 2019 iterations; the fast path before this shortcut (it skipped only
+    # the instants where no gate changed) took 1700, 0.84 of the general path's count
+    assert fast.stats["consistency_iterations"] < 0.7 * slow.stats["consistency_iterations"]
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

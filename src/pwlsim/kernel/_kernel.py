@@ -33,9 +33,11 @@ quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
 values are the last sub-step's end values, an instant where no gate and no
 bus signal changes skips the consistency iteration, and so does one where only
-gates changed without taking the gate of a conducting device, once no transistor
-whose gate came on is forward-biased (the dead-time edges beside a conducting
-diode: about a third of a drive cycle's edge instants). The phase of sinusoidal
+gates changed, no conducting device lost its gate, no ideal switch changed, the
+configuration has no cutset of current sources only, and no transistor whose gate
+came on is forward-biased (:func:`_gates_only_quiet`; with dead time, the edges
+beside a conducting antiparallel diode: R1 with 1 us dead time needs 1222 instead
+of 1700 iterations. R1-R4 have no dead time; there it never fires). The phase of sinusoidal
 inputs is ``theta_g(t) = theta_g(t_call) + omega_g (t - t_call)``, not a running
 sum. Nothing is allocated per call but the one-element edge counter: the caller
 passes the scratch arrays (:func:`scratch_sizes`).
@@ -208,6 +210,29 @@ def _substep(lam, V, Vinv, W, x, U, in_group, omega, tau, E, G, R, wu, work_c, U
     _rotate(U, in_group, R, Uh, um)
     for k in range(U.shape[0]):
         u1[k] = (Uh[k] * R[in_group[k]]).real
+
+
+@njit(cache=True, _nrt=False, inline="never")
+def _gates_only_quiet(c_flags, dev_kind, dev_gate, dev_vf, c_sn, c_si, c_sv, ci, row_dev_v, mask, touched, gate, x, u0,
+                      v_tol):
+    """May an instant where only gates changed (``touched``: bit g for gate g), leaving
+    the device mask as it was, skip the consistency iteration? Yes unless configuration
+    ci has a cutset of current sources only (the iteration's look-ahead at their zero
+    crossings may need the new gate) or a transistor whose gate came on now is
+    forward-biased. (A function of its own, not written into run_kernel's loop: a
+    sequential A/B suggested ~8 % more kernel time for the inline version on R4,
+    which has no dead time and where it never fires; within this host's noise.)"""
+    for c in range(c_flags[ci, 3]):
+        if c_flags[ci, 4 + c] == 1:
+            return False
+    for d in range(dev_kind.shape[0]):
+        if dev_kind[d] != DEV_T or (mask >> d) & 1:
+            continue
+        gd = dev_gate[d]
+        if gate[gd] == 1 and (touched >> gd) & 1:
+            if _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[d] > v_tol:
+                return False
+    return True
 
 
 def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
@@ -778,26 +803,14 @@ def run_kernel(
             if fast == 1 and not other_changed and mask == ist[I_MASK]:
                 # only gates changed and no conducting device lost its gate (a transistor
                 # gated off while its antiparallel diode conducts, or gated on beside it):
-                # the configuration, the state and the inputs are those of the consistent
-                # sub-step end, so the iteration could only turn on a transistor whose gate
-                # came on now, if its voltage exceeds the threshold. Check those alone.
-                # (Not where a constraint is a cutset of current sources only: the
-                # iteration's look-ahead at their zero crossings may need the new gate.)
-                quiet = True
-                for c in range(c_flags[ci, 3]):
-                    if c_flags[ci, 4 + c] == 1:
-                        quiet = False
-                if quiet:
-                    for d in range(nd):
-                        if dev_kind[d] != DEV_T or (mask >> d) & 1:
-                            continue
-                        gd = dev_gate[d]
-                        if gate[gd] == 1 and (touched >> gd) & 1:
-                            v_d = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[d]
-                            if v_d > v_tol:
-                                quiet = False
-                                break
-                if quiet:
+                # the configuration, the state and the inputs are consistent (a sub-step
+                # end, or an iteration at this instant), so the iteration could only turn
+                # on a transistor whose gate came on now, if its voltage exceeds the
+                # threshold. Check those alone; not where a constraint is a cutset of
+                # current sources only (the iteration's look-ahead at their zero crossings
+                # may need the new gate).
+                if _gates_only_quiet(c_flags, dev_kind, dev_gate, dev_vf, c_sn, c_si, c_sv, ci, row_dev_v, mask,
+                                     touched, gate, x, u0, v_tol):
                     continue
             ist[I_MASK_BEFORE] = ist[I_MASK]
             ist[I_MASK] = mask

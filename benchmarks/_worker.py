@@ -462,15 +462,33 @@ def task_yardstick(a):
             s += z.real * 1e-9
         return s
 
+    @njit(cache=False)
+    def chase(nxt, n):
+        # dependent loads through a random cycle: the latency of the cache level the
+        # table lives in (a neighbour thrashing the shared L3 shows here, not above)
+        j = 0
+        for _ in range(n):
+            j = nxt[j]
+        return j
+
+    def cycle(size, seed):
+        p = np.random.default_rng(seed).permutation(size)
+        nxt = np.empty(size, np.int64)
+        nxt[p[:-1]] = p[1:]
+        nxt[p[-1]] = p[0]
+        return nxt
+
     def py_loop(n):
         s = 0
         for i in range(n):
             s += i * i
         return s
 
+    l2, l3 = cycle(1 << 15, 1), cycle(1 << 20, 2)  # 256 KiB, 8 MiB
     numba_loop(10)
+    chase(l2, 10)
     rep = a.get("repeats", 5)
-    nb, py = [], []
+    nb, py, c2, c3 = [], [], [], []
     for _ in range(rep):
         t0 = time.perf_counter()
         numba_loop(20_000_000)
@@ -478,8 +496,16 @@ def task_yardstick(a):
         t0 = time.perf_counter()
         py_loop(2_000_000)
         py.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        chase(l2, 5_000_000)
+        c2.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        chase(l3, 1_000_000)
+        c3.append(time.perf_counter() - t0)
     return {"when": a.get("when"), "numba_loop_ms": 1e3 * min(nb), "numba_loop_max_ms": 1e3 * max(nb),
-            "python_loop_ms": 1e3 * min(py), "python_loop_max_ms": 1e3 * max(py), "loadavg_1min": os.getloadavg()[0]}
+            "python_loop_ms": 1e3 * min(py), "python_loop_max_ms": 1e3 * max(py),
+            "chase_256KiB_ns": 1e9 * min(c2) / 5_000_000, "chase_8MiB_ns": 1e9 * min(c3) / 1_000_000,
+            "loadavg_1min": os.getloadavg()[0]}
 
 
 TASKS = {"pwlsim": task_pwlsim, "reference": task_reference, "ngspice": task_ngspice,

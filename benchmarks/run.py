@@ -60,6 +60,21 @@ def total(x):
 """
 
 
+def byte_compile_pwlsim():
+    """Write the bytecode of the installed pwlsim package (``compileall``; writes even
+    where ``PYTHONDONTWRITEBYTECODE`` is set). Returns a short note for the row settings."""
+    import compileall
+    import importlib.util
+
+    spec = importlib.util.find_spec("pwlsim")
+    if spec is None or not spec.submodule_search_locations:
+        return "pwlsim not found: bytecode not compiled"
+    ok = compileall.compile_dir(spec.submodule_search_locations[0], quiet=1)
+    env = os.environ.get("PYTHONDONTWRITEBYTECODE")
+    return (f"bytecode compiled by compileall{'' if ok else ' (with errors)'}; "
+            f"PYTHONDONTWRITEBYTECODE={env!r} on this host")
+
+
 def numba_floor(R, tmp, repeats):
     """The warm start of the smallest numba program: a new process that imports numpy
     and numba and calls one cached ``@njit`` function once (numba's registries load at
@@ -208,12 +223,18 @@ def main(argv=None):
         r2["wall_s"] = r2["total_process_wall_s"]
         r2["sim_s_per_wall_s"] = r2["sim_s"] / r2["wall_s"]
         r2["steps_per_s"] = r2["events_per_s"] = None
+    # Python's own cache, like numba's: a normal environment writes pwlsim's bytecode in
+    # the first process (and pip writes it at a non-editable install), but a host with
+    # PYTHONDONTWRITEBYTECODE set (this project's sandboxes) never does, and every
+    # process compiles pwlsim's sources again (~0.1 s of the import). Populate it.
+    pyc = byte_compile_pwlsim()
     log("warm start (second process, numba cache populated)")
     warm = []
     for k in range(1 if quick else 3):
         warm.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start",
                              "settings": f"R1 dt=1e-6 s t_end=0.1 s, new process #{k + 1} with the numba cache "
-                                         "populated; wall_s = whole process (interpreter + import + simulate)"},
+                                         f"and pwlsim's bytecode ({pyc}) populated; wall_s = whole process "
+                                         "(interpreter + import + simulate)"},
                             keep=False))
     wrow = dict(sorted(warm, key=lambda r: r["total_process_wall_s"])[len(warm) // 2])
     wrow["wall_s"] = wrow["total_process_wall_s"]
@@ -442,6 +463,7 @@ def machine_info():
     return {"kernel_sources_sha256": ksha, "nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(), "numba": numba.__version__,
             "numpy": np.__version__, "scipy": scipy.__version__, "pwlsim": getattr(pwlsim, "__version__", "?"),
             "ngspice": ngv, "git_head": head, "src_uncommitted_changes": dirty,
+            "PYTHONDONTWRITEBYTECODE": os.environ.get("PYTHONDONTWRITEBYTECODE"),
             "load_average_at_end": os.getloadavg()}
 
 

@@ -440,7 +440,10 @@ def task_cold(a):
     total = time.perf_counter() - T_PROC0
     return _row("R1", a.get("tool", "pwlsim-cold"), a["settings"] + f"; import {t_imp:.2f} s, first simulate() {w:.2f} s, "
                 "process total excludes interpreter start-up (see total_process_wall_s)", a["t_end"], w, r.stats,
-                import_s=t_imp, first_simulate_s=w, in_process_total_s=total)
+                import_s=t_imp, first_simulate_s=w, in_process_total_s=total,
+                configurations_built=r.stats["configurations_built"],
+                configurations_loaded=r.stats.get("configurations_loaded", 0),
+                configurations_add_s=_BUILD[0])  # building or loading them, and their kernel tables
 
 
 def task_yardstick(a):

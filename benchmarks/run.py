@@ -111,15 +111,20 @@ class Runner:
         self.env = dict(os.environ, PYTHONHASHSEED="0")
         if private_cache:
             self.env["NUMBA_CACHE_DIR"] = os.path.join(tmp, "numba-cache")
+        # pwlsim's on-disk configuration cache: empty at the start of the run (the cold
+        # process fills it, as numba's cache), never the user's
+        self.env["PWLSIM_CACHE_DIR"] = os.path.join(tmp, "pwlsim-cache")
         self.env_default_blas = dict(self.env)
         if blas1:  # see README: multi-threaded OpenBLAS on 3x3..10x10 matrices under load
             self.env.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
         self.rows = []
 
-    def spawn(self, task, python=None, script="_worker.py", timeout=3600, keep=True, default_blas=False):
+    def spawn(self, task, python=None, script="_worker.py", timeout=3600, keep=True, default_blas=False, env_extra=None):
         cmd = [python or sys.executable, os.path.join(HERE, script), json.dumps(task)]
         t0 = time.perf_counter()
         env = self.env_default_blas if default_blas else self.env
+        if env_extra:
+            env = dict(env, **env_extra)
         p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
         total = time.perf_counter() - t0
         res = None
@@ -228,6 +233,8 @@ def main(argv=None):
     # PYTHONDONTWRITEBYTECODE set (this project's sandboxes) never does, and every
     # process compiles pwlsim's sources again (~0.1 s of the import). Populate it.
     pyc = byte_compile_pwlsim()
+    if quick:  # no cold process ran: fill the (private, empty) configuration cache first
+        R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "-", "settings": ""}, keep=False)
     log("warm start (second process, numba cache populated)")
     warm = []
     for k in range(1 if quick else 3):
@@ -236,13 +243,26 @@ def main(argv=None):
                                          f"and pwlsim's bytecode ({pyc}) populated; wall_s = whole process "
                                          "(interpreter + import + simulate)"},
                             keep=False))
-    wrow = dict(sorted(warm, key=lambda r: r["total_process_wall_s"])[len(warm) // 2])
-    wrow["wall_s"] = wrow["total_process_wall_s"]
-    wrow["sim_s_per_wall_s"] = wrow["sim_s"] / wrow["wall_s"]
-    wrow["steps_per_s"] = wrow["events_per_s"] = None
-    wrow["settings"] += f"; median of {len(warm)} processes"
-    wrow["walls_s"] = [r["total_process_wall_s"] for r in warm]
-    R.rows.append(wrow)
+    # the same without the on-disk configuration cache (every process builds R1's ~90
+    # configurations again), alternating with the above so both see the same host phases
+    warm_nc = []
+    for k in range(len(warm)):
+        warm_nc.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start (no configuration cache)",
+                                "settings": f"R1 dt=1e-6 s t_end=0.1 s, new process #{k + 1} with the numba cache and "
+                                            f"pwlsim's bytecode populated, PWLSIM_CACHE_DIR=off (configurations built); "
+                                            "wall_s = whole process"},
+                               keep=False, env_extra={"PWLSIM_CACHE_DIR": "off"}))
+        if k + 1 < len(warm):  # one more with the cache: cache and no cache alternate
+            warm.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start",
+                                 "settings": warm[0]["settings"].replace("#1", f"#{len(warm) + 1}")}, keep=False))
+    for rows in (warm, warm_nc):
+        wrow = dict(sorted(rows, key=lambda r: r["total_process_wall_s"])[len(rows) // 2])
+        wrow["wall_s"] = wrow["total_process_wall_s"]
+        wrow["sim_s_per_wall_s"] = wrow["sim_s"] / wrow["wall_s"]
+        wrow["steps_per_s"] = wrow["events_per_s"] = None
+        wrow["settings"] += f"; median of {len(rows)} processes"
+        wrow["walls_s"] = [r["total_process_wall_s"] for r in rows]
+        R.rows.append(wrow)
     R.rows.append(numba_floor(R, tmp, 1 if quick else 3))
 
     # ---- R1 reference and convergence
@@ -505,6 +525,9 @@ def summarise(rows):
         if fl:
             s["numba_floor_s"] = fl["wall_s"]
             s["warm_start_above_numba_floor_s"] = w["wall_s"] - fl["wall_s"]
+        nc = _pick(rows, "R1", "pwlsim-warm-start (no configuration cache)")
+        if nc:
+            s["warm_start_no_configuration_cache_s"] = nc["wall_s"]
     for case in ("R1-match", "HB-match"):
         pw = _pick(rows, case, "pwlsim", dt=1e-6, sim_s=0.1 if case == "R1-match" else 1.0)
         ng = [r for r in rows if r.get("case") == case and r.get("tool") == "ngspice" and r.get("wall_s")]

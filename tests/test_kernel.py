@@ -511,3 +511,12 @@ def test_several_crossings_in_one_step_are_taken_in_order(dt):
     assert np.max(np.abs(a[:, EV_T] - b[:, EV_T])) < 1e-12
     # commutation overlap: some turn-on and turn-off fall less than one step apart
     assert np.min(np.diff(b[:, EV_T])[np.diff(b[:, EV_T]) > 0]) < dt
+
+
+@settings(max_examples=300)
+@given(mask=st.integers(min_value=-(2**63), max_value=2**63 - 1), hs=st.sampled_from([1, 7, 4096, 16384, 2**20]))
+def test_python_and_numba_configuration_slots_agree(mask, hs):
+    """The Python owner of the configuration table inserts where the kernel looks."""
+    from pwlsim.kernel._kernel import config_hash, config_slot
+
+    assert config_slot(mask, hs) == int(config_hash(np.int64(mask), hs))

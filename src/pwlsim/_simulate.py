@@ -14,7 +14,7 @@ from ._errors import CircuitError, ParameterError, SimulationError
 from .circuit import Circuit, Netlist
 from .control._pwm import ControlBlock
 from .kernel import _kernel as K
-from .kernel._kernel import config_hash, run_kernel
+from .kernel._kernel import config_slot, run_kernel
 from .result import Result, ResultWriter
 from .statespace import DEV_SW, StateSpaceModel
 from .statespace import _compile as _compile_mod
@@ -257,7 +257,7 @@ class _ConfigCache:
         return np.array(watch, np.int64), np.array(act, np.int64)
 
     def _insert(self, mask, i):
-        h = int(config_hash(np.int64(mask), self.hs))
+        h = config_slot(mask, self.hs)
         while self.hkeys[h] != -1:
             h = (h + 1) % self.hs
         self.hkeys[h] = mask
@@ -482,7 +482,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     max_sub = st.max_substeps or max(1000, int(1e8 * st.dt))
 
     cache = _config_cache(ss)
-    n_cfg0 = cache.count
+    built0, loaded0 = ss.build_counts()
     nf, nc, nw, gshape = K.scratch_sizes(n, m, nd, ss.n_out, len(omega), len(ch), max_iter, len(bus))
     wf = np.zeros(nf)
     wc = np.zeros(nc, np.complex128)
@@ -564,7 +564,9 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             "substeps": int(ist[K.I_NSUB]),
             "events": int(ist[K.I_NEVT]),
             "configurations": int(cache.count),  # known for this model (this and earlier runs)
-            "configurations_built": int(cache.count - n_cfg0),  # built during this run
+            # new to this process during this run: built, or read from the on-disk cache
+            "configurations_built": int(ss.build_counts()[0] - built0),
+            "configurations_loaded": int(ss.build_counts()[1] - loaded0),
             "consistency_iterations": int(ist[K.I_NITER]),
             "max_iterations_at_an_instant": int(ist[K.I_MAXITER]),
             "located_crossings": int(ist[K.I_NROOT]),
@@ -574,6 +576,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         if writer is not None:
             writer.finish(stats, energy, x_end, net.state_names())
             writer = None
+        # the next process starts with the configurations this one built (statespace._diskcache)
+        ss.save_configurations()
     except BaseException:
         if writer is not None:
             writer.abort()

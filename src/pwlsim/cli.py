@@ -1,4 +1,4 @@
-"""Command-line interface: ``pwlsim simulate | info | demo``.
+"""Command-line interface: ``pwlsim simulate | info | demo | ... | cache``.
 
 Bad input prints one line ``pwlsim: error: ...`` and exits with code 2, writing no
 output file.
@@ -93,7 +93,37 @@ def _parser():
     d = sub.add_parser("demo", help="simulate a bundled circuit; write a result file and a plot")
     d.add_argument("--out", default="out", help="output directory (default: out)")
     d.add_argument("--json", action="store_true")
+
+    k = sub.add_parser("cache", help="where the configuration cache is, its size; --clear empties it")
+    k.add_argument("--clear", action="store_true", help="delete the cached configurations")
+    k.add_argument("--json", action="store_true")
     return p
+
+
+def _cmd_cache(a):
+    from .statespace import _diskcache
+
+    d = _diskcache.cache_dir()
+    files = []
+    if d is not None and os.path.isdir(d):
+        files = [os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".pkl")]
+    size = sum(os.path.getsize(f) for f in files)
+    removed = 0
+    if a.clear:
+        for f in files:
+            try:
+                os.remove(f)
+                removed += 1
+            except OSError as exc:
+                raise PwlsimError(f"configuration cache: cannot remove {f} ({exc.strerror})") from None
+    info = {"directory": d, "enabled": d is not None, "models": len(files), "bytes": size, "removed": removed}
+    if a.json:
+        print(json.dumps(info))
+    elif d is None:
+        print("configuration cache: off (PWLSIM_CACHE_DIR)")
+    else:
+        print(f"configuration cache: {d}: {len(files)} models, {size / 1e6:.1f} MB" + (f"; removed {removed}" if a.clear else ""))
+    return 0
 
 
 def _cmd_simulate(a):
@@ -280,7 +310,7 @@ def main(argv=None):
                 "fig5": _cmd_study,
                 "fig6": _cmd_study,
                 "table4": _cmd_study, "fig7": _cmd_study, "reproduce": _cmd_reproduce,
-                "cycle-switching": _cmd_cycle_switching}[args.cmd](args)
+                "cycle-switching": _cmd_cycle_switching, "cache": _cmd_cache}[args.cmd](args)
     except PwlsimError as exc:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"pwlsim: error: {msg}\n")

@@ -113,6 +113,15 @@ def config_hash(mask, hs):
     return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) % hs
 
 
+def config_slot(mask, hs):
+    """:func:`config_hash` in plain Python, for the tables' owner (the same slot for every
+    int64 mask: Python's shifts, xor and modulo of ints agree with numba's on int64).
+    Calling the numba function from Python would load a second compiled entry point
+    from numba's cache at every process start (~10 ms of a warm start)."""
+    mask = int(mask)
+    return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) % int(hs)
+
+
 @njit(cache=True, _nrt=False)
 def _lookup(hkeys, hvals, mask):
     hs = hkeys.shape[0]

@@ -42,6 +42,7 @@ import numpy as np
 
 from .._errors import SimulationError
 from ..circuit._netlist import Netlist, parse_probe
+from . import _diskcache
 
 __all__ = ["StateSpaceModel", "ConfigData", "DEV_SW", "DEV_T", "DEV_D", "clear_build_cache"]
 
@@ -58,6 +59,10 @@ COND_MAX = 1e9
 _MEMO_MODELS = 16
 _MEMO_CONFIGS = 8192
 _memo: OrderedDict = OrderedDict()
+#: per model: configurations read from the on-disk cache (:mod:`._diskcache`) and not
+#: yet requested, and the counts {"built", "loaded", "unsaved"} of this process
+_disk: dict = {}
+_counts: dict = {}
 
 
 #: callables run by clear_build_cache (caches derived from built configurations)
@@ -67,6 +72,8 @@ _clear_hooks: list = []
 def clear_build_cache():
     """Forget the configurations built so far (they are rebuilt on demand)."""
     _memo.clear()
+    _disk.clear()
+    _counts.clear()
     for hook in _clear_hooks:
         hook()
 
@@ -102,6 +109,16 @@ class ConfigData:
         "kernel_lists",
         "_sparse",
     )
+
+    # pickled (the on-disk configuration cache) without the memoised sparse output rows:
+    # most of the bytes, and rebuilt on demand
+    def __getstate__(self):
+        return {k: getattr(self, k) for k in self.__slots__ if k != "_sparse" and hasattr(self, k)}
+
+    def __setstate__(self, state):
+        for k, v in state.items():
+            setattr(self, k, v)
+        self._sparse = None
 
 
 class StateSpaceModel:
@@ -213,19 +230,51 @@ class StateSpaceModel:
         Built on first request and kept for the process (see :func:`clear_build_cache`);
         the returned object must not be modified.
         """
-        memo = _memo.get(self.fingerprint)
+        fp = self.fingerprint
+        memo = _memo.get(fp)
         if memo is None:
-            memo = _memo[self.fingerprint] = {}
+            memo = _memo[fp] = {}
+            _disk[fp] = _diskcache.load(fp)
+            _counts[fp] = {"built": 0, "loaded": 0, "unsaved": 0}
             while len(_memo) > _MEMO_MODELS:
-                _memo.popitem(last=False)
+                old, _ = _memo.popitem(last=False)
+                _disk.pop(old, None)
+                _counts.pop(old, None)
         else:
-            _memo.move_to_end(self.fingerprint)
-        cfg = memo.get(int(mask))
+            _memo.move_to_end(fp)
+        mask = int(mask)
+        cfg = memo.get(mask)
         if cfg is None:
-            cfg = self._build(int(mask))
+            cfg = _disk[fp].pop(mask, None)
+            if cfg is not None:
+                _counts[fp]["loaded"] += 1
+            else:
+                cfg = self._build(mask)
+                _counts[fp]["built"] += 1
+                _counts[fp]["unsaved"] += 1
             if len(memo) < _MEMO_CONFIGS:
-                memo[int(mask)] = cfg
+                memo[mask] = cfg
         return cfg
+
+    def build_counts(self):
+        """``(built, loaded)``: configurations of this model built, and read from the
+        on-disk cache, by this process so far (since :func:`clear_build_cache`)."""
+        c = _counts.get(self.fingerprint)
+        return (0, 0) if c is None else (c["built"], c["loaded"])
+
+    def save_configurations(self):
+        """Write this model's configurations to the on-disk cache if this process built
+        any since the last write (:mod:`pwlsim.statespace._diskcache`); True if written."""
+        fp = self.fingerprint
+        c = _counts.get(fp)
+        if c is None or c["unsaved"] == 0:
+            return False
+        configs = dict(_disk.get(fp, {}))
+        configs.update(_memo.get(fp, {}))
+        ok = _diskcache.save(fp, configs)
+        if ok:
+            c["unsaved"] = 0
+        return ok
 
     def _build(self, mask: int) -> ConfigData:
         net, pr = self.net, self.net.prims

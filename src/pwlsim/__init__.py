@@ -1,7 +1,5 @@
 """pwlsim: a fixed-step piecewise-linear switched-circuit simulator for EV drivetrains."""
 
-from importlib.metadata import PackageNotFoundError, version
-
 from ._errors import (
     CircuitError,
     DeviceDataError,
@@ -13,10 +11,9 @@ from ._errors import (
     SimulationError,
 )
 
-try:
-    __version__ = version("pwlsim")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0+unknown"
+#: the package version (pyproject.toml reads it from here: one place, and no
+#: ``importlib.metadata`` at import, which took ~30 ms of every process start)
+__version__ = "0.1.0"
 
 from ._simulate import SimSettings, simulate  # noqa: E402
 from .result import Result, load_result  # noqa: E402

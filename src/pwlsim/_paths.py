@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import os
-from importlib import resources
 from pathlib import Path
 
 __all__ = ["bundled_file", "repo_circuits_dir"]
+
+
+def _resources():
+    """``importlib.resources``, imported when package data is first read (it costs
+    ~30 ms of every process start at import: zipfile, tempfile, ...)."""
+    from importlib import resources
+
+    return resources
 
 
 def repo_circuits_dir():
@@ -26,4 +33,4 @@ def bundled_file(name, sub="circuits"):
     repo = repo_circuits_dir()
     if sub == "circuits" and repo is not None and (repo / name).is_file():
         return repo / name
-    return Path(str(resources.files("pwlsim") / "data" / sub / name))
+    return Path(str(_resources().files("pwlsim") / "data" / sub / name))

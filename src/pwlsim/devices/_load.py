@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import os
 import tomllib
-from importlib import resources
 from pathlib import Path
 
+from .._paths import _resources
 from .._errors import DeviceDataError, ParameterError
 from ._plecs import load_plecs_xml
 from ._scalar import ScalarDevice
@@ -41,7 +41,7 @@ _SCALAR_KEYS = ("V_ces", "V_nom", "I_nom", "V_ce0", "V_D0", "R_on", "R_D", "E_on
 
 
 def _bundled_dir():
-    return resources.files("pwlsim").joinpath("data", "devices")
+    return _resources().files("pwlsim").joinpath("data", "devices")
 
 
 def available_devices() -> list[str]:

@@ -28,11 +28,11 @@ import csv
 import io
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from .._paths import _resources
 from .._errors import DriveCycleError
 
 __all__ = ["DriveCycle", "load_cycle", "BUILTIN_CYCLES"]
@@ -166,7 +166,7 @@ def load_cycle(name_or_path: str | os.PathLike) -> DriveCycle:
     if isinstance(name_or_path, str) and name_or_path.strip().lower() in BUILTIN_CYCLES:
         fname = BUILTIN_CYCLES[name_or_path.strip().lower()]
         text = (
-            resources.files("pwlsim")
+            _resources().files("pwlsim")
             .joinpath("data", "drive_cycles", fname)
             .read_text(encoding="utf-8")
         )

@@ -4,6 +4,12 @@ loss integrals on; prints JSON rows (simulated seconds per wall second).
     python benchmarks/closed_loop.py [--t-end 0.2] [--json OUT.json]
 """
 
+import os
+
+# a first run, as in the sessions before the on-disk configuration cache: every
+# configuration built (set PWLSIM_CACHE_DIR to use the cache)
+os.environ.setdefault("PWLSIM_CACHE_DIR", "off")
+
 import argparse
 import json
 import resource

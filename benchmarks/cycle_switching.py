@@ -4,6 +4,12 @@ prints one JSON row (wall time, peak RSS, eq. (19) efficiency beside the analyti
     python benchmarks/cycle_switching.py highway [--system dual_inverter] [--t-end S] [--dt 25e-6] [--json OUT.json]
 """
 
+import os
+
+# a first run, as in the sessions before the on-disk configuration cache: every
+# configuration built (set PWLSIM_CACHE_DIR to use the cache)
+os.environ.setdefault("PWLSIM_CACHE_DIR", "off")
+
 import argparse
 import json
 import resource

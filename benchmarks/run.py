@@ -111,9 +111,11 @@ class Runner:
         self.env = dict(os.environ, PYTHONHASHSEED="0")
         if private_cache:
             self.env["NUMBA_CACHE_DIR"] = os.path.join(tmp, "numba-cache")
-        # pwlsim's on-disk configuration cache: empty at the start of the run (the cold
-        # process fills it, as numba's cache), never the user's
-        self.env["PWLSIM_CACHE_DIR"] = os.path.join(tmp, "pwlsim-cache")
+        # pwlsim's on-disk configuration cache is off, so that every row builds its
+        # configurations as in the sessions before it existed; only the warm-start pair
+        # uses it (a private one, filled by one process first)
+        self.env["PWLSIM_CACHE_DIR"] = "off"
+        self.config_cache = os.path.join(tmp, "pwlsim-cache")
         self.env_default_blas = dict(self.env)
         if blas1:  # see README: multi-threaded OpenBLAS on 3x3..10x10 matrices under load
             self.env.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
@@ -233,28 +235,21 @@ def main(argv=None):
     # PYTHONDONTWRITEBYTECODE set (this project's sandboxes) never does, and every
     # process compiles pwlsim's sources again (~0.1 s of the import). Populate it.
     pyc = byte_compile_pwlsim()
-    if quick:  # no cold process ran: fill the (private, empty) configuration cache first
-        R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "-", "settings": ""}, keep=False)
-    log("warm start (second process, numba cache populated)")
-    warm = []
-    for k in range(1 if quick else 3):
+    log("warm start (second process, numba cache populated), with and without the configuration cache")
+    cc = {"PWLSIM_CACHE_DIR": R.config_cache}
+    R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "-", "settings": ""}, keep=False, env_extra=cc)  # fills it
+    warm, warm_nc = [], []
+    for k in range(1 if quick else 3):  # alternating, so that both see the same host phases
         warm.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start",
-                             "settings": f"R1 dt=1e-6 s t_end=0.1 s, new process #{k + 1} with the numba cache "
-                                         f"and pwlsim's bytecode ({pyc}) populated; wall_s = whole process "
-                                         "(interpreter + import + simulate)"},
-                            keep=False))
-    # the same without the on-disk configuration cache (every process builds R1's ~90
-    # configurations again), alternating with the above so both see the same host phases
-    warm_nc = []
-    for k in range(len(warm)):
+                             "settings": f"R1 dt=1e-6 s t_end=0.1 s, new process #{k + 1} with the numba cache, "
+                                         f"pwlsim's bytecode ({pyc}) and the configuration cache populated; "
+                                         "wall_s = whole process (interpreter + import + simulate)"},
+                            keep=False, env_extra=cc))
         warm_nc.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start (no configuration cache)",
                                 "settings": f"R1 dt=1e-6 s t_end=0.1 s, new process #{k + 1} with the numba cache and "
                                             f"pwlsim's bytecode populated, PWLSIM_CACHE_DIR=off (configurations built); "
                                             "wall_s = whole process"},
-                               keep=False, env_extra={"PWLSIM_CACHE_DIR": "off"}))
-        if k + 1 < len(warm):  # one more with the cache: cache and no cache alternate
-            warm.append(R.spawn({"task": "cold", "t_end": 0.1, "dt": 1e-6, "tool": "pwlsim-warm-start",
-                                 "settings": warm[0]["settings"].replace("#1", f"#{len(warm) + 1}")}, keep=False))
+                               keep=False))
     for rows in (warm, warm_nc):
         wrow = dict(sorted(rows, key=lambda r: r["total_process_wall_s"])[len(rows) // 2])
         wrow["wall_s"] = wrow["total_process_wall_s"]

@@ -479,7 +479,7 @@ def test_returns_to_python_do_not_change_a_bit():
     cold = simulate(c, **kw)
     warm = simulate(c, **kw)
     small = simulate(c, settings={"buffer": 64}, **kw)
-    assert cold.stats["configurations_built"] > 10 and warm.stats["configurations_built"] == 0
+    assert cold.stats["configurations_added"] > 10 and warm.stats["configurations_added"] == 0
     for r in (warm, small):
         for f in ("t", "signals", "integrals", "events", "event_config", "final_state"):
             assert np.array_equal(getattr(cold, f), getattr(r, f)), f

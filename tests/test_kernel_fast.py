@@ -179,7 +179,7 @@ def test_gate_only_instants_skip_the_iteration_on_the_fast_path():
     simulate(c, **kw)  # every configuration built: no iteration restarts after a return to Python
     fast = simulate(c, **kw)
     slow = simulate(c, settings={"fast_path": False}, **kw)
-    assert fast.stats["configurations_built"] == slow.stats["configurations_built"] == 0
+    assert fast.stats["configurations_added"] == slow.stats["configurations_added"] == 0
     assert fast.stats["events"] == slow.stats["events"]
     # 1222 against 2019 iterations; the fast path before this shortcut (it skipped only
     # the instants where no gate changed) took 1700, 0.84 of the general path's count

@@ -106,9 +106,26 @@ def test_code_key_follows_the_sources(tmp_path):
     assert k0 == D.code_key()  # the same sources
     f = pkg / "statespace" / "_compile.py"
     f.write_text(f.read_text() + "\n# an edit\n")
-    assert D.code_key(pkg_root=str(pkg)) != k0
-    (pkg / "circuit" / "_new.py").write_text("x = 1\n")
-    assert len({D.code_key(pkg_root=str(pkg)), k0}) == 2
+    k1 = D.code_key(pkg_root=str(pkg))
+    assert k1 != k0
+    (pkg / "circuit" / "_new.py").write_text("x = 1\n")  # a new module of the builder
+    assert D.code_key(pkg_root=str(pkg)) not in (k0, k1)
+    assert D.code_key(pkg_root=str(tmp_path / "no-sources")) is None  # e.g. a bytecode-only install
+
+
+def test_the_key_covers_the_numerics(monkeypatch):
+    """Another BLAS, CPU or pwlsim version is another key (another host may round an
+    eigen-decomposition differently)."""
+    import pwlsim
+
+    k0 = D.code_key()
+    for target, name, value in ((D, "_numerics", lambda: "numpy 0; blas other; x86_64 another CPU"),
+                                (pwlsim, "__version__", "9.9.9")):
+        with monkeypatch.context() as m:
+            m.setattr(D, "_code_key", None)
+            m.setattr(target, name, value)
+            assert D.code_key() != k0
+    assert D.code_key() == k0
 
 
 @pytest.mark.parametrize("content", [b"", b"not a pickle", None])
@@ -187,3 +204,69 @@ def test_cli_cache_shows_and_clears(cache, capsys):
     assert info["directory"] == str(cache) and info["models"] == 1 and info["bytes"] > 0
     assert main(["cache", "--clear", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["removed"] == 1 and not _files(cache)
+
+
+def test_processes_merge_what_they_write(cache):
+    """A process that saves after another one wrote the file keeps the other's too."""
+    import subprocess
+    import sys
+
+    assert D.save("model-x", {1: "one"})
+    code = "from pwlsim.statespace import _diskcache as D; assert D.save('model-x', {2: 'two'})"
+    subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ))
+    assert D.save("model-x", {1: "one", 3: "three"})
+    assert D.load("model-x") == {1: "one", 2: "two", 3: "three"}
+
+
+def test_a_file_others_can_write_is_not_unpickled(cache):
+    assert D.save("model-y", {1: "one"})
+    path = D.model_path("model-y")
+    os.chmod(path, 0o666)
+    assert D.load("model-y") == {}
+    os.chmod(path, 0o600)
+    assert D.load("model-y") == {1: "one"}
+
+
+def test_a_failed_write_is_not_retried(cache, monkeypatch):
+    calls = []
+    real = D.pickle.dumps
+    monkeypatch.setattr(D.pickle, "dumps", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(D, "MAX_BYTES", 10)
+    monkeypatch.setattr(D, "_failed", set())
+    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 1
+    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 1  # not pickled again
+    assert not _files(cache)
+
+
+def test_the_directory_is_pruned_least_recently_used_first(cache, monkeypatch):
+    monkeypatch.setenv("PWLSIM_CACHE_MAX_MB", str(2.5 / 1024))  # 2.5 KiB: room for two files
+    for name in ("m1", "m2"):
+        assert D.save(name, {1: "x" * 1000})
+    os.utime(D.model_path("m1"), ns=(1, 1))  # m1 is the oldest ...
+    assert D.load("m1")  # ... until it is read again: m2 is now the least recently used
+    assert D.save("m3", {1: "x" * 1000})
+    assert sorted(p.name for p in _files(cache)) == sorted(
+        os.path.basename(D.model_path(m)) for m in ("m1", "m3"))
+
+
+def test_a_run_that_builds_nothing_writes_nothing(cache):
+    c, kw = _drive(t_end=0.3e-3)
+    simulate(c, **kw)
+    (path,) = _files(cache)
+    before = path.stat().st_mtime_ns
+    r = simulate(c, **kw)
+    assert r.stats["configurations_built"] == r.stats["configurations_added"] == 0
+    assert path.stat().st_mtime_ns == before
+
+
+def test_a_failed_run_keeps_what_it_built(cache):
+    from pwlsim import SimulationError
+    from pwlsim.circuit import Inductor, Resistor, Switch
+    from pwlsim.control import GateSchedule
+
+    c = Circuit("cut").add(VoltageSource("V1", "a", "0", value=10.0)).add(Switch("S1", "a", "b", gate="g"))
+    c.add(Inductor("Lchoke", "b", "c", L=1e-3)).add(Resistor("R1", "c", "0", R=1.0))
+    ctl = [GateSchedule(((0.0, "g", 1), (503e-6, "g", 0)))]
+    with pytest.raises(SimulationError):
+        simulate(c, t_end=1e-3, dt=1e-5, controls=ctl)
+    assert len(_files(cache)) == 1

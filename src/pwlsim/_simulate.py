@@ -482,6 +482,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     max_sub = st.max_substeps or max(1000, int(1e8 * st.dt))
 
     cache = _config_cache(ss)
+    n_cfg0 = cache.count
     built0, loaded0 = ss.build_counts()
     nf, nc, nw, gshape = K.scratch_sizes(n, m, nd, ss.n_out, len(omega), len(ch), max_iter, len(bus))
     wf = np.zeros(nf)
@@ -564,7 +565,9 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             "substeps": int(ist[K.I_NSUB]),
             "events": int(ist[K.I_NEVT]),
             "configurations": int(cache.count),  # known for this model (this and earlier runs)
-            # new to this process during this run: built, or read from the on-disk cache
+            # added to the kernel's tables during this run (each one a return to Python)...
+            "configurations_added": int(cache.count - n_cfg0),
+            # ... of which new to this process: built, or read from the on-disk cache
             "configurations_built": int(ss.build_counts()[0] - built0),
             "configurations_loaded": int(ss.build_counts()[1] - loaded0),
             "consistency_iterations": int(ist[K.I_NITER]),
@@ -578,9 +581,11 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             writer = None
         # the next process starts with the configurations this one built (statespace._diskcache)
         ss.save_configurations()
-    except BaseException:
+    except BaseException as exc:
         if writer is not None:
             writer.abort()
+        if isinstance(exc, Exception):
+            ss.save_configurations()  # the configurations built are valid all the same
         raise
     finally:
         if bar is not None:

@@ -106,7 +106,7 @@ def _cmd_cache(a):
     d = _diskcache.cache_dir()
     files = []
     if d is not None and os.path.isdir(d):
-        files = [os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".pkl")]
+        files = [os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".pkl") and not f.startswith(".")]
     size = sum(os.path.getsize(f) for f in files)
     removed = 0
     if a.clear:

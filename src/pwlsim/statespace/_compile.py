@@ -70,7 +70,12 @@ _clear_hooks: list = []
 
 
 def clear_build_cache():
-    """Forget the configurations built so far (they are rebuilt on demand)."""
+    """Forget the configurations this process holds (built or read from disk).
+
+    They are obtained again on demand: read from the on-disk cache when it has them
+    (:mod:`pwlsim.statespace._diskcache`; ``PWLSIM_CACHE_DIR=off`` disables it), else
+    built.
+    """
     _memo.clear()
     _disk.clear()
     _counts.clear()
@@ -245,15 +250,19 @@ class StateSpaceModel:
         mask = int(mask)
         cfg = memo.get(mask)
         if cfg is None:
-            cfg = _disk[fp].pop(mask, None)
+            disk = _disk[fp]
+            cfg = disk.get(mask)
             if cfg is not None:
                 _counts[fp]["loaded"] += 1
+                if len(memo) < _MEMO_CONFIGS:
+                    memo[mask] = cfg
+                    del disk[mask]
             else:
                 cfg = self._build(mask)
                 _counts[fp]["built"] += 1
                 _counts[fp]["unsaved"] += 1
-            if len(memo) < _MEMO_CONFIGS:
-                memo[mask] = cfg
+                if len(memo) < _MEMO_CONFIGS:
+                    memo[mask] = cfg
         return cfg
 
     def build_counts(self):

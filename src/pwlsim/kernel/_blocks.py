@@ -21,7 +21,12 @@ BLK_SPWM3 (3)
     par = [f_c, t_c0, m, f_e, theta0, sampling, dead_time, g_ah, g_al, g_bh,
     g_bl, g_ch, g_cl, ref_bus_a, ref_bus_b, ref_bus_c, zero_sequence]; sampling 0 natural,
     1 regular symmetric (sampled at the carrier minimum), 2 regular asymmetric
-    (sampled at minimum and maximum).
+    (sampled at minimum and maximum). The references are known functions of time, so
+    the block runs once per carrier period, at its minimum, and pushes both halves'
+    edges; an edge that would only re-assert a leg's state at the carrier maximum is
+    not pushed. The kernel then has no discrete instant at the carrier maximum (R1 at
+    dt = 50 us: 14,203 instead of 16,203 sub-steps per 0.1 s; at dt = 1 us, where
+    the maxima are grid points, every result is bit-identical).
 """
 
 import numpy as np
@@ -183,62 +188,74 @@ def block_sample(kind, par, st, t, y, bus, eq):
     elif kind == BLK_SPWM3:
         fc, tc0, mode, dead = par[0], par[1], int(par[5]), par[6]
         half = 0.5 / fc
-        k = st[0]
-        ta = tc0 + k * half
-        tb = ta + half
-        rising = (int(k) % 2) == 0  # half-period starting at a carrier minimum
-        for ph in range(3):
-            g_hi = int(par[7 + 2 * ph])
-            g_lo = int(par[8 + 2 * ph])
-            const = False  # no crossing in this half period: the state is constant
-            upper = False
-            if mode == SPWM_NATURAL and par[13] < 0:
-                tx = _natural_crossing(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, ph, ta, tb, rising)
-                if tx == -np.inf:
-                    # no crossing: the state over the half period is that at its start
-                    r0 = _spwm_ref(par, bus, ph, ta)
-                    upper = r0 > (-1.0 if rising else 1.0)
+        k0 = st[0]
+        # open-loop references are known functions of time, so a carrier period's two
+        # halves are computed at its minimum: no discrete instant at the carrier maximum
+        nh = 2 if par[13] < 0 and int(k0) % 2 == 0 else 1
+        lev = 0  # bit ph: leg ph's upper switch on at the end of the half just pushed
+        for hk in range(nh):
+            k = k0 + hk
+            ta = tc0 + k * half
+            tb = ta + half
+            rising = (int(k) % 2) == 0  # half-period starting at a carrier minimum
+            for ph in range(3):
+                g_hi = int(par[7 + 2 * ph])
+                g_lo = int(par[8 + 2 * ph])
+                const = False  # no crossing in this half period: the state is constant
+                upper = False
+                if mode == SPWM_NATURAL and par[13] < 0:
+                    tx = _natural_crossing(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, ph, ta, tb, rising)
+                    if tx == -np.inf:
+                        # no crossing: the state over the half period is that at its start
+                        r0 = _spwm_ref(par, bus, ph, ta)
+                        upper = r0 > (-1.0 if rising else 1.0)
+                        const = True
+                else:
+                    if mode == SPWM_REGULAR_SYM and not rising:
+                        r = st[1 + ph]
+                    else:
+                        r = _spwm_ref(par, bus, ph, ta)
+                        st[1 + ph] = r
+                    r = min(1.0, max(-1.0, r))
+                    if rising:
+                        tx = ta + (r + 1.0) * 0.5 * half
+                    else:
+                        tx = ta + (1.0 - r) * 0.5 * half
+                    if r >= 1.0 or r <= -1.0:
+                        upper = r >= 1.0
+                        const = True
+                if not const and (tx - ta <= dead or tb - tx <= dead):
+                    # a pulse no wider than the dead time is dropped (edges across a dead time
+                    # could overtake each other and gate both switches of the leg on)
+                    upper = (tx - ta > dead) if rising else (tx - ta <= dead)
                     const = True
-            else:
-                if mode == SPWM_REGULAR_SYM and not rising:
-                    r = st[1 + ph]
+                # the leg's state at ta: upper on for a constant-upper half or from a
+                # carrier minimum; its state at tb: the other one unless constant
+                start_upper = upper if const else rising
+                end_upper = upper if const else not rising
+                # edges that set the state at ta; in the second half of a period it
+                # is the one the first half's own edges left (nothing to set)
+                if hk == 0 or (((lev >> ph) & 1) == 1) != start_upper:
+                    if start_upper:
+                        ok &= push_edge(eq, ta, g_lo, 0)
+                        ok &= push_edge(eq, ta + dead, g_hi, 1)
+                    else:
+                        ok &= push_edge(eq, ta, g_hi, 0)
+                        ok &= push_edge(eq, ta + dead, g_lo, 1)
+                if not const:
+                    if rising:
+                        # upper on at the minimum, turns off where the carrier passes the reference
+                        ok &= push_edge(eq, tx, g_hi, 0)
+                        ok &= push_edge(eq, tx + dead, g_lo, 1)
+                    else:
+                        ok &= push_edge(eq, tx, g_lo, 0)
+                        ok &= push_edge(eq, tx + dead, g_hi, 1)
+                if end_upper:
+                    lev |= 1 << ph
                 else:
-                    r = _spwm_ref(par, bus, ph, ta)
-                    st[1 + ph] = r
-                r = min(1.0, max(-1.0, r))
-                if rising:
-                    tx = ta + (r + 1.0) * 0.5 * half
-                else:
-                    tx = ta + (1.0 - r) * 0.5 * half
-                if r >= 1.0 or r <= -1.0:
-                    upper = r >= 1.0
-                    const = True
-            if not const and (tx - ta <= dead or tb - tx <= dead):
-                # a pulse no wider than the dead time is dropped (edges across a dead time
-                # could overtake each other and gate both switches of the leg on)
-                upper = (tx - ta > dead) if rising else (tx - ta <= dead)
-                const = True
-            if const:
-                # constant over the half period
-                if upper:
-                    ok &= push_edge(eq, ta, g_lo, 0)
-                    ok &= push_edge(eq, ta + dead, g_hi, 1)
-                else:
-                    ok &= push_edge(eq, ta, g_hi, 0)
-                    ok &= push_edge(eq, ta + dead, g_lo, 1)
-            elif rising:
-                # upper on at the minimum, turns off where the carrier passes the reference
-                ok &= push_edge(eq, ta, g_lo, 0)
-                ok &= push_edge(eq, ta + dead, g_hi, 1)
-                ok &= push_edge(eq, tx, g_hi, 0)
-                ok &= push_edge(eq, tx + dead, g_lo, 1)
-            else:
-                ok &= push_edge(eq, ta, g_hi, 0)
-                ok &= push_edge(eq, ta + dead, g_lo, 1)
-                ok &= push_edge(eq, tx, g_lo, 0)
-                ok &= push_edge(eq, tx + dead, g_hi, 1)
-        st[0] = k + 1
-        nxt = tb
+                    lev &= ~(1 << ph)
+        st[0] = k0 + nh
+        nxt = tc0 + (k0 + nh) * half
     elif kind == BLK_FOC:
         return foc_sample(par, st, t, y, bus, eq)
     elif kind == BLK_BOOST:

@@ -1,0 +1,113 @@
+"""The SPWM3 block's gate edges (``pwlsim.kernel._blocks``) against the comparator they
+implement, evaluated independently: upper switch on while the reference exceeds the
+triangular carrier (natural sampling), or the reference sampled at the carrier minimum
+(regular symmetric) or at its minimum and maximum (regular asymmetric); with a dead
+time, each switch turns on ``dead_time`` after its complement turned off."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pwlsim.kernel._blocks import BLK_SPWM3, SPWM_NATURAL, SPWM_REGULAR_ASYM, SPWM_REGULAR_SYM, block_sample
+
+F_C, F_E, TH0 = 10e3, 170.0, 0.3
+HALF = 0.5 / F_C
+N_PERIODS = 60  # 0.35 fundamental periods of 170 Hz: every leg crosses both polarities
+
+
+def _edges(sampling, m, dead):
+    """Run the block from t = 0 for N_PERIODS carrier periods; returns its edges
+    [(t, order pushed, gate, value)] and its sampling instants."""
+    par = np.array([F_C, 0.0, m, F_E, TH0, sampling, dead, 0, 1, 2, 3, 4, 5, -1.0, -1.0, -1.0, 0.0])
+    st = np.zeros(4)
+    eq = np.zeros((257, 3))
+    y, bus = np.zeros(1), np.zeros(1)
+    edges, instants = [], []
+    t = 0.0
+    while t < N_PERIODS * 2 * HALF - 1e-12:
+        instants.append(t)
+        eq[0, 0] = 0
+        nxt = block_sample(BLK_SPWM3, par, st, t, y, bus, eq)
+        assert nxt > t
+        for k in range(1, int(eq[0, 0]) + 1):
+            edges.append((eq[k, 0], len(edges), int(eq[k, 1]), int(eq[k, 2])))
+        t = nxt
+    return sorted(edges), instants
+
+
+def _levels(edges, times):
+    """Gate values at ``times`` (edges applied in time order, ties in push order)."""
+    out = np.zeros((len(times), 6), int)
+    gate = np.full(6, -1)
+    i = 0
+    for j, t in enumerate(times):
+        while i < len(edges) and edges[i][0] <= t:
+            gate[edges[i][2]] = edges[i][3]
+            i += 1
+        out[j] = gate
+    return out
+
+
+def _comparator(sampling, m, t):
+    """Upper switch of each leg on at the instants t (independent of the kernel)."""
+    k = np.floor(t / HALF)
+    frac = t / HALF - k
+    rising = (k % 2) == 0
+    carrier = np.where(rising, -1.0 + 2.0 * frac, 1.0 - 2.0 * frac)
+    if sampling == SPWM_NATURAL:
+        ts = t
+    elif sampling == SPWM_REGULAR_SYM:
+        ts = 2 * HALF * np.floor(t / (2 * HALF))
+    else:
+        ts = k * HALF
+    ref = [np.clip(m * np.cos(2 * math.pi * F_E * ts + TH0 - ph * 2 * math.pi / 3), -1, 1) for ph in range(3)]
+    return np.stack([r > carrier for r in ref], axis=1)
+
+
+@pytest.mark.parametrize(("sampling", "m", "dead"), [
+    (SPWM_NATURAL, 0.8, 0.0), (SPWM_NATURAL, 1.3, 0.0), (SPWM_NATURAL, 0.9, 1e-6),
+    (SPWM_REGULAR_SYM, 0.8, 0.0), (SPWM_REGULAR_SYM, 0.9, 1e-6),
+    (SPWM_REGULAR_ASYM, 1.3, 0.0), (SPWM_REGULAR_ASYM, 0.9, 1e-6),
+])
+def test_spwm3_edges_follow_the_comparator(sampling, m, dead):
+    edges, instants = _edges(sampling, m, dead)
+    # one sampling instant per carrier period, at its minimum (the references are known
+    # functions of time, so the kernel need not stop at the carrier maximum)
+    assert np.allclose(instants, 2 * HALF * np.arange(N_PERIODS), rtol=0, atol=1e-15)
+    rng = np.random.default_rng(7)
+    t = np.sort(rng.uniform(0.0, N_PERIODS * 2 * HALF, 40000))
+    c = _comparator(sampling, m, t)
+    c_late = _comparator(sampling, m, np.maximum(t - dead, 0.0))
+    # comparator transitions: skip the instants within 1 ns of one (root location)
+    tt = np.linspace(0.0, N_PERIODS * 2 * HALF, 2_000_001)
+    ct = _comparator(sampling, m, tt)
+    flips = tt[1:][np.any(ct[1:] != ct[:-1], axis=1)]
+    near = np.zeros(len(t), bool)
+    for tf in (flips, flips + dead):
+        idx = np.searchsorted(tf, t)
+        d_lo = np.abs(t - tf[np.clip(idx - 1, 0, len(tf) - 1)])
+        d_hi = np.abs(tf[np.clip(idx, 0, len(tf) - 1)] - t)
+        near |= np.minimum(d_lo, d_hi) < 2 * (tt[1] - tt[0])
+    g = _levels(edges, t)
+    keep = ~near & (t > dead)
+    assert keep.sum() > 30000
+    for ph in range(3):
+        hi, lo = g[keep, 2 * ph], g[keep, 2 * ph + 1]
+        assert np.array_equal(hi == 1, c[keep, ph] & c_late[keep, ph]), ph
+        assert np.array_equal(lo == 1, ~c[keep, ph] & ~c_late[keep, ph]), ph
+        assert not np.any((hi == 1) & (lo == 1))
+
+
+def test_spwm3_pushes_no_edge_at_a_carrier_maximum():
+    # natural sampling within the linear range: every half period has one crossing per
+    # leg, and the state at the carrier maximum is the one its first half left, so no
+    # edge (which would cost the kernel a sub-step) lies there
+    edges, _ = _edges(SPWM_NATURAL, 0.8, 0.0)
+    t = np.array([e[0] for e in edges])
+    k = np.round(t / HALF)
+    at_max = (np.abs(t - k * HALF) < 1e-15) & (k % 2 == 1)
+    assert not np.any(at_max)
+    # and each leg's two gates change exactly at its crossings: 2 edges per half period
+    # and leg, plus the re-assertion of the state at every carrier minimum
+    assert len(edges) == N_PERIODS * 3 * (2 * 2 + 2)

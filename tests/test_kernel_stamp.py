@@ -162,7 +162,9 @@ def test_edit_of_a_callee_module_is_seen_after_the_stamp_check(tmp_path, cache_d
     pkg = _fake_pkg(str(tmp_path), value=1)
     assert _run(tmp_path, pkg, True, env) == 1
     _fake_pkg(str(tmp_path), value=2)  # edit the callee only (same line numbers)
-    stale = _run(tmp_path, pkg, False, env)  # plain numba: loads f compiled against the old g
-    assert stale in (1, 2)  # 1 with numba 0.68 (the defect this guards against)
+    # plain numba, without the stamp check, loads f compiled against the old g here and
+    # returns 1 with numba 0.68 (the defect this guards against); not asserted, since a
+    # numba that fixes it would return 2; the stamped runs after it must see the edit
+    _run(tmp_path, pkg, False, env)
     assert _run(tmp_path, pkg, True, env) == 2
     assert _run(tmp_path, pkg, True, env) == 2  # and the fresh cache is kept

@@ -53,7 +53,8 @@ def test_tiny_grid_computes_caches_and_second_call_recomputes_nothing(tmp_path, 
         assert rec["measured"]["torque_Nm"] == pytest.approx(40.0, rel=0.03)
         assert set(rec["components_W"]) == set(COMPONENTS[s])
         # the switching model and the analytic eqs. 6-14 agree to a few per cent at this point
-        assert lm.total[s][0, 0, 0] == pytest.approx(lm.analytic[s]["total"][0, 0, 0], rel=0.15)
+        # (conventional -3.5 %, dual -2.0 %)
+        assert lm.total[s][0, 0, 0] == pytest.approx(lm.analytic[s]["total"][0, 0, 0], rel=0.05)
         assert lm.interpolate(3000.0, 40.0, 12000.0, s) == pytest.approx(lm.total[s][0, 0, 0])
     again = run_loss_map(sc, grid, tmp_path, progress=False, settings=SHORT)
     assert again.info["computed"] == 0 and again.info["cached"] == 2

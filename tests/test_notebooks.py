@@ -13,6 +13,7 @@ installed. The kernel inherits this process's environment (PYTHONPATH included).
 
 import json
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -115,7 +116,8 @@ def test_solver_accuracy(kernel_dir, tmp_path, monkeypatch):
     assert s["edge_inside_step_rel_diff"] < 1e-9
     assert s["dcm_turnoff_max_err_per_step"] < 1e-6
     assert s["nondividing_step_max_rel_diff"] < 1e-6
-    if s["ngspice"] is not None:
-        assert all(e is None or e < 1e-2 for e in s["ngspice"].values())
+    if shutil.which("ngspice"):  # (CI installs it) every comparison ran and agrees
+        assert s["ngspice"] is not None and len(s["ngspice"]) == 3
+        assert all(e is not None and e < 2e-3 for e in s["ngspice"].values()), s["ngspice"]
     for case in s["speed"].values():
         assert case["steps_per_s"] > 0

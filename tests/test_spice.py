@@ -156,7 +156,8 @@ def test_ngspice_half_bridge_rl_load():
     ctl = [PWM("gh", 10e3, 0.7, gate_comp="gl", dead_time=1e-6)]
     err, r = _compare(half_bridge_rl(), ctl, 10e-3, "I(L1)")
     assert r.stats["events"] > 300
-    assert err <= 1e-2
+    # NRMS 1e-5 here; one edge 0.1 us late, or 0.1 us more dead time, gives 5e-3
+    assert err <= 2e-4
 
 
 @needs_ngspice
@@ -168,7 +169,8 @@ def test_ngspice_half_bridge_rl_load_with_sine_back_emf():
     err, r = _compare(half_bridge_rl(emf=(150.0, 50.0, 0.3)), ctl, 20e-3, "I(L1)")
     i = r["I(L1)"]
     assert np.sum(np.diff(np.sign(i)) != 0) >= 10
-    assert err <= 1e-2
+    # NRMS 4e-5 here; one edge 0.1 us late, or 0.1 us more dead time, gives 3e-3
+    assert err <= 2e-4
 
 
 @needs_ngspice
@@ -176,7 +178,7 @@ def test_ngspice_buck_with_blocking_transistor():
     # transistor without anti-parallel diode (exported with a series blocking diode),
     # PWM from t = 0 (partial first pulse), DCM (diode turn-off at zero current)
     err, _ = _compare(buck(L=20e-6, C=100e-6, R=20.0), [PWM("g", 20e3, 0.25)], 5e-3, "I(L1)")
-    assert err <= 1e-2
+    assert err <= 2e-3  # 6.4e-4 here (ngspice's diode at the DCM turn-off)
 
 
 @needs_ngspice

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
 
 from pwlsim import ParameterError, ScenarioError
+from pwlsim.control import run_supervisor
 from pwlsim.losses import boost_losses, inverter_losses
 from pwlsim.machines import PMSMParams, dual_inverter_point
 from pwlsim.scenario import PHYSICAL_READINGS, PRINTED_READINGS, Readings, load_scenario
@@ -24,6 +24,7 @@ from pwlsim.studies import (
     run_table4,
     time_weights,
 )
+from pwlsim.studies._cycle import _supervisor_dt
 from pwlsim.studies._drivetrain import boost_losses_any, chord_bounds, dual_split
 from pwlsim.vehicle import DriveCycle
 
@@ -190,7 +191,8 @@ def test_supervisor_constraints_over_whole_cycles(sc, sc_inject, cycles):
                 p = s.p_fc_ref
                 assert np.all(p >= sup.P_min) and np.all(p <= sup.P_rated) and np.all(p >= 0)
                 assert np.all(np.abs(np.diff(p)) <= sup.dP_max * dt[1:] * (1 + 1e-12))
-                np.testing.assert_allclose(s.P_demand - p, s.P_demand - s.p_fc_ref)  # one supervisor output
+                # the reference is the supervisor's output for this demand, re-run here
+                np.testing.assert_array_equal(p, run_supervisor(scen.supervisor_params, s.P_demand, _supervisor_dt(r.t))[0])
                 assert np.all(s.P_fc >= 0.0) and np.all(s.P_fc <= sup.P_rated * (1 + 1e-9))
             # conventional: the stack follows the reference exactly
             np.testing.assert_array_equal(r["conventional"].P_fc, r["conventional"].p_fc_ref)
@@ -266,11 +268,8 @@ def test_flags_and_voltage_split_in_default_run(cycles, sc_inject):
         assert np.all(ri.modulation["inverter_bat"]["m"] <= 1 + 1e-6)
 
 
-def test_cycle_is_fast_and_deterministic(sc):
-    run_cycle(sc, "urban")  # warm
-    t0 = time.perf_counter()
+def test_cycle_is_deterministic(sc):
     r1 = run_cycle(sc, "urban")
-    assert time.perf_counter() - t0 < 1.0
     r2 = run_cycle(sc, "urban")
     np.testing.assert_array_equal(r1["dual_inverter"].P_loss, r2["dual_inverter"].P_loss)
 

@@ -14,8 +14,12 @@ from pwlsim.scenario import load_scenario
 from pwlsim.studies import fig6_point, run_fig6
 
 SYSTEMS = ("conventional", "dual_inverter")
-# category -> relative bound of |simulated / analytic - 1|
-BOUND = {"T_cond": 0.015, "D_cond": 0.015, "T_sw": 0.015, "copper": 0.015, "L_cu": 0.015, "D_rec": 0.08}
+# relative bound of |simulated / analytic - 1|: every category agrees within 0.2 %
+# (bound 0.5 %) except three whose gaps of 1.2-2.1 % (bounds 2-3 %) fig6.md explains
+# by the current ripple and the edge positions (checked in closed form below)
+BOUND = 0.005
+EXPLAINED = {("conventional", "inverter.D_rec"): 0.02, ("dual_inverter", "inverter_bat.T_sw"): 0.02,
+             ("dual_inverter", "inverter_bat.D_rec"): 0.03}
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +43,7 @@ def test_category_matches_analytic(fig6, system, key):
     _, res = fig6
     a, s = res[system]["analytic_W"][key], res[system]["simulated_W"][key]
     assert a > 0 and s > 0
-    assert abs(s / a - 1) <= BOUND[key.split(".")[1]], (system, key, s, a)
+    assert abs(s / a - 1) <= EXPLAINED.get((system, key), BOUND), (system, key, s, a)
 
 
 @pytest.mark.parametrize("system", SYSTEMS)
@@ -74,12 +78,19 @@ def test_operating_point_reached(fig6):
 def test_edge_position_effect_matches_closed_form(fig6):
     """Switching-energy sums over the edges: pulse-position modulation, ε = π m ω_e T_c sin φ / 16."""
     _, res = fig6
+    checked = 0
     for s in SYSTEMS:
         for key, e in res["explanations"][s].items():
             if key.split(".")[1] in ("T_sw", "D_rec") and not key.startswith("boost"):
-                assert e["edge_position_pct"] == pytest.approx(e["edge_position_predicted_pct"], abs=0.05), (s, key)
+                # edge positions against the closed form: 2 % of the effect, or 0.012 % of
+                # the loss where the effect is nil (the FC inverter at cos(phi) = 1)
+                assert e["edge_position_pct"] == pytest.approx(e["edge_position_predicted_pct"], rel=0.02, abs=0.012), (s, key)
+                # current ripple at the edges against its first-order estimate from the mean
+                # ripple (which ignores how the ripple is distributed over the edges)
                 assert e["current_ripple_at_edges_W"] / e["ripple_free_W"] * 100 == pytest.approx(
-                    e["current_ripple_at_edges_predicted_pct"], abs=0.05), (s, key)
+                    e["current_ripple_at_edges_predicted_pct"], rel=0.2, abs=0.01), (s, key)
+                checked += 1
+    assert checked == 6  # the inverter's two, and two each of the dual drive's inverters
 
 
 def test_fig6_json_csv_md_png(fig6):

@@ -251,3 +251,50 @@ def test_record_substeps_holds_every_breakpoint():
     fine = simulate(c, dt=25e-6 / 64, settings={"record_substeps": True}, **kw)
     i_fine = np.interp(coarse.t, fine.t, fine.signals[:, 0])
     np.testing.assert_allclose(coarse.signals[:, 0], i_fine, rtol=0, atol=1e-9 * np.max(np.abs(i_fine)))
+
+
+def _foc_speed_ramp():
+    """FOC at 100 A on a PMSM whose speed ramps 1000 -> 3000 rpm: the back-EMF's
+    frequency changes at every speed sample, so the fast path rebuilds its full-step
+    matrices (their group frequencies) and re-bases the phases as it runs."""
+    from pwlsim.control import FOC, SpeedProfile
+
+    M = PMSM("M", ("a", "b", "c"), PMSMParams(), 1000.0, speed_signal="M.w_e")
+    c = Circuit("ramp").add(VoltageSource("Vdc", "p", "0", value=800.0))
+    c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c")).add(M)
+    return c, [SpeedProfile(M, (0.0, 0.015), (1000.0, 3000.0)), FOC("inv", M, 0.0, 100.0, 20e3, 800.0)], ["I(M.La)"]
+
+
+def _drivetrain(system):
+    from pwlsim.scenario import load_scenario
+    from pwlsim.studies import build_conventional, build_dual_inverter
+
+    s = (build_conventional if system == "conventional" else build_dual_inverter)(load_scenario(), supervisor=True)
+    return s.circuit, s.controls, [s.v_phase_probe]
+
+
+@pytest.mark.parametrize(("case", "t_end", "tol"), [
+    ("foc-speed-ramp", 0.02, 1e-9), ("conventional", 0.01, 1e-9), ("dual_inverter", 0.01, 1e-7)])
+def test_fast_path_matches_general_path_in_closed_loop(case, t_end, tol):
+    """Controllers in the kernel (FOC, boost, dual split, supervisor) and a changing
+    speed, fast path against the general path at dt = 1 us (where the fast path's
+    full steps run). In closed loop the paths' rounding differences (4e-12 and 4e-13
+    relative for the ramp and the conventional drive) reach the controllers' duty
+    cycles; in the dual drive two inverters' edges can then fall within 1e-15 s of
+    each other in one path (one instant) and just outside in the other (two), so the
+    configurations visited differ and the results agree to 6e-9 only."""
+    c, ctl, probes = _foc_speed_ramp() if case == "foc-speed-ramp" else _drivetrain(case)
+    kw = dict(t_end=t_end, dt=1e-6, controls=ctl, probes=probes)
+    fast = simulate(c, **kw)
+    slow = simulate(c, settings={"fast_path": False}, **kw)
+    keys = ("steps", "events", "located_crossings") if case == "dual_inverter" else (
+        "steps", "substeps", "events", "configurations", "located_crossings")
+    for k in keys:
+        assert fast.stats[k] == slow.stats[k], k
+    np.testing.assert_array_equal(fast.t, slow.t)
+    _rel_close(fast.signals, slow.signals, "signals", tol=tol)
+    _rel_close(fast.integrals, slow.integrals, "integrals", tol=tol)
+    if case != "dual_inverter":
+        np.testing.assert_array_equal(fast.events[:, 1:3], slow.events[:, 1:3])
+    for r in (fast, slow):
+        assert abs(r.energy["relative_residual"]) < 1e-9

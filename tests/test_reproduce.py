@@ -1,5 +1,7 @@
 """`pwlsim reproduce`: the main job writes the report with every paper number beside pwlsim's."""
 
+import json
+
 import pytest
 
 from pwlsim.cli import main
@@ -15,7 +17,23 @@ def test_reproduce_quick_writes_the_report(tmp_path, capsys):
     text = (out / "REPORT.md").read_text()
     for number in PAPER_NUMBERS:
         assert number in text, number
-    assert "| Fig. 5: phase-voltage levels, conventional | 5 | 5 |" in text
+    # pwlsim's column holds the studies' own results (their JSON files, written by them)
+    rows = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[2:4]] for ln in text.splitlines()
+            if ln.startswith("| Fig.") or ln.startswith("| Table 4") or ln.startswith("| improvement")}
+    t4 = json.loads((out / "table4.json").read_text())
+    for cyc in ("highway", "urban"):
+        for s in ("dual_inverter", "conventional"):
+            assert rows[f"Table 4: {cyc}, {s.replace('_', ' ')}"] == [f"{t4['paper'][cyc][s]:.2f} %", f"{t4[cyc][s]:.2f} %"]
+        imp = t4[cyc]["dual_inverter"] - t4[cyc]["conventional"]
+        assert rows[f"improvement, {cyc}"][1] == f"{imp:.2f} pp"
+    f5 = json.loads((out / "fig5.json").read_text())
+    assert rows["Fig. 5: phase-voltage levels, conventional"] == ["5", str(f5["conventional"]["voltage_levels"])]
+    assert f5["conventional"]["voltage_levels"] == 5  # a two-level inverter's phase voltage
+    tr = json.loads((out / "fig6.json").read_text())["total_ratio"]
+    assert rows["Fig. 6: conventional losses above dual"][1].startswith(f"{100 * (tr['simulated'] - 1):.2f} % simulated")
+    # one statement per Table 4 number, as sentences
+    statements = [ln for ln in text.splitlines() if ln.startswith("- **")]
+    assert len(statements) == 4 and all("Paper" in ln and "{" not in ln for ln in statements)
 
 
 @pytest.mark.parametrize(

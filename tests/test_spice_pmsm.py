@@ -110,6 +110,31 @@ def test_ngspice_pmsm_open_loop_spwm(n_rpm):
     assert r.stats["events"] > 2000
 
 
+
+@needs_ngspice
+def test_ngspice_open_winding_between_two_isolated_sources():
+    """The dual-inverter topology: an open-winding PMSM between a grounded (300 V) and a
+    floating (400 V) inverter, both open-loop SPWM3 at 10 kHz, carriers a quarter
+    period apart (tests/test_machines_pmsm.py). In ngspice the floating side and the
+    winding get the r_float leak to ground. Achieved NRMS ~9e-5 (I(M.La)) and
+    ~4e-5 (I(M.Lb)) over 10 ms from rest."""
+    M = PMSM("M", ("a1", "b1", "c1", "a2", "b2", "c2"), MOTOR, 2000.0)
+    c = Circuit("dual").add(VoltageSource("Vfc", "pf", "0", value=300.0))
+    c.add(VoltageSource("Vbat", "pb", "nb", value=400.0))
+    c.add(ThreePhaseInverter("invf", "pf", "0", "a1", "b1", "c1"))
+    c.add(ThreePhaseInverter("invb", "pb", "nb", "a2", "b2", "c2")).add(M)
+    f_e = M.omega_e / (2 * np.pi)
+    ctl = [SPWM3("invf", 10e3, 0.6, f_e, theta0=1.8), SPWM3("invb", 10e3, 0.6, f_e, theta0=1.8 + np.pi, t_c0=0.25 / 10e3)]
+    probes = ["I(M.La)", "I(M.Lb)"]
+    r = simulate(c, t_end=0.01, dt=DT, controls=ctl, probes=probes)
+    out = run_ngspice(export_spice(c, ctl, 0.01, DT_MAX, probes=probes), probes, timeout=300)
+    for p in probes:
+        ts, y = out[p]
+        assert ts[-1] == pytest.approx(0.01, rel=1e-9)
+        assert np.max(np.abs(r[p])) > 10.0  # it drives current
+        assert nrms(np.interp(r.t, ts, y), r[p]) <= 1e-3, p
+
+
 def test_cli_export_spice_of_a_pmsm_drive_file(tmp_path, capsys):
     from pwlsim.cli import main
 

@@ -129,8 +129,9 @@ def _report(sc, res, wall, scenario_path, quick):
     L.append("## Table 4 and Fig. 7 — drive cycles (analytic tier)\n")
     L.append("![Fig. 7](fig7.png)\n")
     L.append("Full tables (named readings, sensitivity, statements) in `table4.md`. Statements, one per number:\n")
-    for s in t4.get("statements", {}).values() if isinstance(t4.get("statements"), dict) else t4.get("statements", []):
-        L.append(f"- {s}")
+    for cyc, per_system in t4.get("statements", {}).items():
+        for system, st in per_system.items():
+            L.append(f"- **{cyc}, {system.replace('_', ' ')}**: {st['text']}")
     L.append("")
     L.append("## Assumptions (values the paper does not give)\n")
     L.append("| key | value | reasoning and effect |")

@@ -302,3 +302,47 @@ def test_default_probes_are_the_states():
 def test_all_errors_share_the_base_class():
     for cls in (CircuitError, ParameterError):
         assert issubclass(cls, PwlsimError) and issubclass(cls, ValueError)
+
+
+@pytest.mark.parametrize("kw, unused", [
+    ({"amplitude": 10.0, "frequency": 50.0}, "amplitude, frequency"), ({"phase": 0.3}, "phase"),
+    ({"signal": "vref"}, "signal"),
+])
+def test_source_parameters_its_waveform_does_not_use_are_refused(kw, unused):
+    # a forgotten waveform = "sine" gave a DC source without a word
+    with pytest.raises(CircuitError, match=f"V1: {unused} given, but waveform 'dc'"):
+        VoltageSource("V1", "a", "0", value=1.0, **kw)
+    with pytest.raises(CircuitError, match="I1: .* given, but waveform 'dc'"):
+        CurrentSource("I1", "a", "0", value=1.0, **kw)
+
+
+@pytest.mark.parametrize("make, pname", [
+    (lambda v: Resistor("R1", "a", "0", R=v), "R"), (lambda v: Inductor("L1", "a", "0", L=v), "L"),
+    (lambda v: VoltageSource("V1", "a", "0", value=v), "value"),
+])
+@pytest.mark.parametrize("value", [True, "5"])
+def test_bools_and_strings_are_not_numbers(make, pname, value):
+    with pytest.raises(CircuitError, match=f"parameter {pname} must be a number"):
+        make(value)
+
+
+def test_antiparallel_must_be_a_bool():
+    with pytest.raises(CircuitError, match="antiparallel must be true or false"):
+        Transistor("T1", "a", "0", gate="g", antiparallel="false")
+
+
+@pytest.mark.parametrize("kw, culprit", [
+    ({"t_end": True}, "t_end"), ({"decimation": True}, "decimation"), ({"settings": 5}, "settings"),
+    ({"x0": "a"}, "x0"), ({"out": 5}, "out"), ({"controls": 5}, "controls"),
+])
+def test_bad_argument_types_are_parameter_errors(kw, culprit):
+    args = {"t_end": 1e-3, "dt": 1e-5, **kw}
+    with pytest.raises(ParameterError, match=culprit):
+        simulate(_rc(), **args)
+
+
+def test_numpy_scalars_are_converted():
+    # (a numpy integer reaching the kernel compiled another specialisation of it)
+    a = simulate(_rc(), t_end=np.float64(1e-3), dt=np.float32(1e-5), decimation=np.int32(2), controls=None)
+    b = simulate(_rc(), t_end=1e-3, dt=float(np.float32(1e-5)), decimation=2)
+    assert np.array_equal(a.signals, b.signals)

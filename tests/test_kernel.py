@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from helpers import boost, buck, half_bridge_rl, max_rel_err, mean_over, period_window
-from pwlsim import PwlsimError, SimulationError, simulate
+from pwlsim import ParameterError, PwlsimError, SimulationError, simulate
 from pwlsim.circuit import (
     Capacitor,
     Circuit,
@@ -520,3 +520,55 @@ def test_python_and_numba_configuration_slots_agree(mask, hs):
     from pwlsim.kernel._kernel import config_hash, config_slot
 
     assert config_slot(mask, hs) == int(config_hash(np.int64(mask), hs))
+
+
+# ------------------------------------------------------------ blocks and the signal bus
+def test_a_bus_signal_nothing_writes_is_refused():
+    """A misspelt power-reference signal read 0 without a word (the boost then
+    regulated to ~0 A)."""
+    from pwlsim.control import BoostCurrentControl
+
+    c = Circuit("b").add(VoltageSource("V1", "in", "0", value=100.0)).add(Inductor("Lb", "in", "sw", L=1e-3))
+    c.add(Transistor("S1", "sw", "0", gate="g", antiparallel=False)).add(Diode("D1", "sw", "out"))
+    c.add(Capacitor("C1", "out", "0", C=1e-3)).add(Resistor("R1", "out", "0", R=10.0))
+    ctl = BoostCurrentControl("g", "Lb", "V(in)", 20e3, 1e-3, 200.0, p_ref_signal="sup.P_fc_rf")
+    with pytest.raises(ParameterError, match="BoostCurrentControl: bus signal 'sup.P_fc_rf' is written by no block"):
+        simulate(c, t_end=1e-4, dt=1e-6, controls=[ctl])
+    with pytest.raises(ParameterError, match="either i_ref .* or p_ref_signal"):
+        BoostCurrentControl("g", "Lb", "V(in)", 20e3, 1e-3, 200.0, i_ref=5.0, p_ref_signal="sup.P_fc_ref")
+
+
+def test_pwm_phase_far_before_zero_is_its_phase():
+    """t0 = -0.013 s (130 periods before t = 0) queued every period's edges at the
+    first instant and overflowed the edge queue; it is the same phase as t0 = 0
+    (and -0.0130003 s the same as -0.3 us)."""
+    c = buck()
+    kw = dict(t_end=5e-4, dt=1e-6, probes=["I(L1)"])
+    for far, near in ((-0.013, 0.0), (-0.0130003, -0.3e-6)):
+        a = simulate(c, controls=[PWM("g", 1e4, 0.3, t0=far)], **kw)
+        b = simulate(c, controls=[PWM("g", 1e4, 0.3, t0=near)], **kw)
+        np.testing.assert_allclose(a.events[:, 0], b.events[:, 0], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(a["I(L1)"], b["I(L1)"], rtol=1e-9, atol=1e-9)
+
+
+def test_values_beyond_the_float_range_are_an_error_not_nan(tmp_path):
+    c = Circuit("huge").add(VoltageSource("V1", "a", "0", value=1e200)).add(Resistor("R1", "a", "0", R=1.0))
+    with pytest.raises(SimulationError, match="overflowed"):
+        simulate(c, t_end=1e-5, dt=1e-6, out=tmp_path / "r.h5")
+    assert os.listdir(tmp_path) == []
+
+
+def test_queue_overflow_names_the_block():
+    # no bundled block overflows the 256-edge queue any more (PWM reduces its phase,
+    # SPWM3 pushes at most 24 edges per sample), so the message is checked directly
+    from pwlsim._simulate import _raise_kernel_error
+    from pwlsim.kernel import _kernel as K
+
+    class _SS:  # the state-space model's one method used before the message
+        def describe(self, mask):
+            return "-"
+
+    fst, ist = np.zeros(K.N_FST), np.zeros(K.N_IST, np.int64)
+    ist[K.I_ERR_DEV] = 1
+    with pytest.raises(SimulationError, match=r"control block 1 \(GateSchedule\) pushed more edges"):
+        _raise_kernel_error(K.ST_ERR_QUEUE, _SS(), None, fst, ist, None, [PWM("g", 1e3, 0.5), GateSchedule(())])

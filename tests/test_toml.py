@@ -225,3 +225,19 @@ def test_arbitrary_text_loads_or_raises_pwlsim_errors(text):
         loads_circuit(text)
     except PwlsimError:
         pass
+
+
+@pytest.mark.parametrize("extra, expect", [
+    ("controls = 5\n", "'controls' must be an array of tables"),
+    ('\n[[controls]]\ntype = "schedule"\nedges = 5\n', "edges must be a list of [t, gate, state] triples"),
+])
+def test_wrong_toml_structure_is_a_one_line_error(extra, expect):
+    sw = MINIMAL + '\n[[components]]\ntype = "switch"\nname = "S1"\nnodes = ["out", "0"]\ngate = "g"\n'
+    text = extra + sw if extra.startswith("controls") else sw + extra
+    assert expect in _err(text)
+
+
+def test_pmsm_terminals_must_be_a_list():
+    text = ('[[components]]\ntype = "voltage_source"\nname = "V"\nnodes = ["a", "0"]\nvalue = 1.0\n'
+            '[[components]]\ntype = "pmsm"\nname = "M"\nterminals = "abc"\nn_rpm = 1000.0\n')
+    assert "terminals must be a list of node names" in _err(text)

@@ -14,6 +14,7 @@ __all__ = [
     "ScenarioError",
     "DriveCycleError",
     "ResultFileError",
+    "Interrupted",
 ]
 
 
@@ -51,3 +52,16 @@ class DriveCycleError(PwlsimError, ValueError):
 
 class ResultFileError(PwlsimError, OSError):
     """A result file cannot be read or written."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by SIGINT (Ctrl-C) or SIGTERM; ``signum`` says which.
+
+    :func:`pwlsim.simulate` notes these signals while the kernel runs and raises
+    this between kernel calls, after which nothing is written (a streamed result
+    file is removed). A subclass of :class:`KeyboardInterrupt`, as Ctrl-C is.
+    """
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum

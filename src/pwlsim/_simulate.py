@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -10,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import __version__
-from ._errors import CircuitError, ParameterError, SimulationError
+from ._errors import CircuitError, Interrupted, ParameterError, SimulationError
 from .circuit import Circuit, Netlist
 from .control._pwm import ControlBlock
 from .kernel import _kernel as K
@@ -89,22 +92,21 @@ class SimSettings:
     def __post_init__(self):
         for p in ("dt", "t_end", "i_tol", "v_tol"):
             v = getattr(self, p)
-            try:
-                ok = math.isfinite(float(v)) and float(v) > 0
-            except (TypeError, ValueError):
-                ok = False
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+            ok = ok and math.isfinite(float(v)) and float(v) > 0
             if not ok:
-                raise ParameterError(f"simulation setting {p} must be finite and > 0, got {v!r}")
-        if not isinstance(self.decimation, (int, np.integer)) or self.decimation < 1:
-            raise ParameterError(f"simulation setting decimation must be an integer >= 1, got {self.decimation!r}")
-        for p, lo in (("max_iter", 0), ("buffer", 16), ("max_substeps", 0)):
+                raise ParameterError(f"simulation setting {p} must be a finite number > 0, got {v!r}")
+            object.__setattr__(self, p, float(v))  # (a numpy scalar would compile another kernel)
+        for p, lo in (("decimation", 1), ("max_iter", 0), ("buffer", 16), ("max_substeps", 0)):
             v = getattr(self, p)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"simulation setting {p} must be an integer >= {lo}, got {v!r}")
+            object.__setattr__(self, p, int(v))
         for p in ("fast_path", "record_substeps", "integrals"):
             v = getattr(self, p)
             if not isinstance(v, (bool, np.bool_)):
                 raise ParameterError(f"simulation setting {p} must be True or False, got {v!r}")
+            object.__setattr__(self, p, bool(v))
         if self.dt > self.t_end:
             raise ParameterError(f"simulation setting dt = {self.dt} exceeds t_end = {self.t_end}")
         if self.t_end / self.dt > 2e12:
@@ -329,6 +331,48 @@ def _integral_channels(ss: StateSpaceModel):
     return ch
 
 
+class _DeferredSignals:
+    """SIGINT and SIGTERM noted while the kernel runs, raised between its calls.
+
+    Python runs a signal handler between bytecodes, which during a run is often
+    inside h5py's or numpy's callbacks, where an exception is printed and dropped
+    (the interrupt was then lost and the run finished). Here the handler only notes
+    the signal; :meth:`check` raises :class:`~pwlsim._errors.Interrupted` at the
+    next return of the kernel, and the run cleans up as for any error. Only
+    default handlers (or the CLI's, marked ``_pwlsim_raise``) are replaced, and
+    only in the main thread. After cleanup, a SIGTERM whose handler was the
+    default one is delivered again, so the process ends as it would have.
+    """
+
+    def __init__(self):
+        self.got = None
+        self.old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL)):
+                cur = signal.getsignal(sig)
+                if cur is default or getattr(cur, "_pwlsim_raise", False):
+                    self.old[sig] = cur
+                    signal.signal(sig, self._note)
+        return self
+
+    def _note(self, signum, frame):
+        if self.got is None:
+            self.got = signum
+
+    def check(self):
+        if self.got is not None:
+            raise Interrupted(self.got)
+
+    def __exit__(self, exc_type, exc, tb):
+        for sig, h in self.old.items():
+            signal.signal(sig, h)
+        if self.got == signal.SIGTERM and self.old.get(signal.SIGTERM) is signal.SIG_DFL:
+            os.kill(os.getpid(), signal.SIGTERM)  # (default action: the process ends)
+        return False
+
+
 def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1, out=None,
              keep=True, progress=False, settings=None, event_sink=None, **kwargs):
     """Simulate a switched circuit with the fixed-step PWL kernel.
@@ -379,6 +423,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         raise ParameterError(f"simulate(): unknown keyword argument(s) {sorted(kwargs)}")
     if event_sink is not None and not callable(event_sink):
         raise ParameterError(f"simulate(): event_sink must be callable, got {event_sink!r}")
+    if out is not None and not isinstance(out, (str, os.PathLike)):
+        raise ParameterError(f"simulate(): out must be a file path, got {out!r}")
+    if settings is not None and not isinstance(settings, dict):
+        raise ParameterError(f"simulate(): settings must be a dict of SimSettings fields, got {settings!r}")
     settings = dict(settings or {})
     allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps", "integrals"}
     if set(settings) - allowed:
@@ -397,8 +445,14 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     probes = list(probes)
     for p in probes:
         net.check_probe(p)
+    if controls is None:
+        controls = []
     if isinstance(controls, ControlBlock):
         controls = [controls]
+    try:
+        controls = list(controls)
+    except TypeError:
+        raise ParameterError(f"simulate(): controls must be a sequence of control blocks, got {controls!r}") from None
     for c in controls:
         if not isinstance(c, ControlBlock):
             raise ParameterError(f"simulate(): control {c!r} is not a pwlsim control block (PWM, GateSchedule, SPWM3, ...)")
@@ -414,6 +468,16 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     nb = len(controls)
     bus_names = list(net.signals)
     blk = [_compile_block(c, net, bus_names, probes) for c in controls]
+    # every bus signal a block reads must be written by a source's signal, another
+    # block or a block's initial value (a misspelt name would otherwise read 0)
+    written = set(net.signals)
+    for c in controls:
+        written.update(c.bus_writes())
+    for c in controls:
+        for name in c.bus_reads():
+            if name not in written:
+                raise ParameterError(f"{type(c).__name__}: bus signal {name!r} is written by no block and no source "
+                                     f"(written: {sorted(written)[:12]})")
     npar = max([len(b[1]) for b in blk] + [1])
     nst = max([b[2] for b in blk] + [1])
     blk_kind = np.array([b[0] for b in blk], np.int64)
@@ -468,7 +532,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     ev_mask = np.zeros(nev, np.int64)
 
     # ---- state
-    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).ravel()
+    try:
+        x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got {x0!r}") from None
     if x.shape != (n,) or not np.all(np.isfinite(x)):
         raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got shape {x.shape}")
     fst = np.zeros(K.N_FST)
@@ -477,7 +544,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     gate = np.zeros(max(1, len(net.gates)), np.int64)
     acc = np.zeros(len(ch))
     xub = np.zeros(n + m)  # state and inputs before the present instant's changes
-    eq = np.zeros((257, 3))  # gate-edge queue (kernel._blocks.push_edge)
+    eq = np.zeros((K.EDGE_QUEUE, 3))  # gate-edge queue (kernel._blocks.push_edge)
     max_iter = st.max_iter or (2 * nd + 8)
     max_sub = st.max_substeps or max(1000, int(1e8 * st.dt))
 
@@ -508,7 +575,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         bar = tqdm(total=st.t_end, unit="s sim", unit_scale=True, leave=False)
     wall0 = time.perf_counter()
     x_init = None
+    signals = _DeferredSignals()
+    n_samples = 0
     try:
+        signals.__enter__()
         while True:
             status = run_kernel(
                 ss.dev_kind, ss.dev_gate, ss.dev_Vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
@@ -521,6 +591,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 rec, ev, ev_mask,
                 wf, wc, wi, wg,
             )
+            signals.check()
             if status == K.ST_INIT:
                 x_init = x.copy()
                 continue
@@ -532,6 +603,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 continue
             if status in (K.ST_REC_FULL, K.ST_EV_FULL, K.ST_DONE):
                 r_n, e_n = int(ist[K.I_REC_N]), int(ist[K.I_EV_N])
+                n_samples += r_n
                 if writer is not None:
                     writer.append_samples(rec[:r_n, 0], rec[:r_n, 1:1 + len(sig_names)], rec[:r_n, nsig:])
                     writer.append_events(ev[:e_n], ev_mask[:e_n])
@@ -551,8 +623,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 if status == K.ST_DONE:
                     break
                 continue
-            _raise_kernel_error(status, ss, cache, fst, ist, net)
+            _raise_kernel_error(status, ss, cache, fst, ist, net, controls)
         wall = time.perf_counter() - wall0
+        bad = [name for name, v in zip(int_names, acc) if not math.isfinite(v)]
+        if bad:
+            raise SimulationError(f"the conduction integrals {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''} "
+                                  "overflowed (beyond the float range): the circuit's voltages or currents are "
+                                  "too large; scale its values")
         x_end = x.copy()
         if x_init is None:
             x_init = x_end
@@ -562,6 +639,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             energy = {"computed": False, "reason": "simulate(settings={'integrals': False})"}
         stats = {
             "steps": int(ist[K.I_NSTEPS]),
+            "samples": n_samples,  # recorded rows
             "substeps": int(ist[K.I_NSUB]),
             "events": int(ist[K.I_NEVT]),
             "configurations": int(cache.count),  # known for this model (this and earlier runs)
@@ -590,6 +668,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     finally:
         if bar is not None:
             bar.close()
+        signals.__exit__(None, None, None)
     if keep:
         def _join(chunks, empty):
             if len(chunks) == 1:
@@ -644,7 +723,7 @@ def _state_probes(net):
     return out
 
 
-def _raise_kernel_error(status, ss, cache, fst, ist, net):
+def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=()):
     t = fst[K.F_ERR_T]
     mask = int(ist[K.I_ERR_MASK])
     where = f"t = {t:.9g} s, configuration {ss.describe(mask)}"
@@ -675,7 +754,10 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net):
         raise SimulationError(f"{where}: the configuration's state matrix is not diagonalisable "
                               "(defective: e.g. exactly critically damped); perturb a component value")
     if status == K.ST_ERR_QUEUE:
-        raise SimulationError(f"t = {fst[K.F_T]:.9g} s: gate-edge queue overflow (too many edges per sample)")
+        b = int(ist[K.I_ERR_DEV])
+        who = f"control block {b} ({type(controls[b]).__name__})" if 0 <= b < len(controls) else "a control block"
+        raise SimulationError(f"t = {fst[K.F_T]:.9g} s: gate-edge queue overflow: {who} pushed more edges "
+                              f"than the queue holds ({K.EDGE_QUEUE - 1}) before they were due")
     if status == K.ST_ERR_NONFINITE:
         raise SimulationError(f"{where}: the state became non-finite")
     if status == K.ST_ERR_STALL:
@@ -719,6 +801,9 @@ def _energy_audit(ss, net, int_names, acc, x0, x1):
     # scale: also the gross energy through the sources (a lossless circuit can
     # have source, dissipated and stored energy all near zero)
     gross = sum(abs(v) for v in per_src.values())
+    if not all(math.isfinite(v) for v in (e_src, e_diss, d_st, gross)):
+        raise SimulationError("the energy audit overflowed (energies beyond the float range): the circuit's "
+                              "voltages or currents are too large; scale its values")
     scale = max(abs(e_src), abs(e_diss), abs(d_st), gross, 1e-30)
     return {
         "source_J": e_src,

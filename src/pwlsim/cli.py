@@ -10,9 +10,11 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 
-from ._errors import PwlsimError
+from ._errors import Interrupted, PwlsimError
 
 __all__ = ["main"]
 
@@ -81,7 +83,7 @@ def _parser():
     rp = sub.add_parser("reproduce", help="every study of the paper and DIR/REPORT.md")
     rp.add_argument("--out", default="out", help="output directory (default: out)")
     rp.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
-    rp.add_argument("--quick", action="store_true", help="reduced settings (under 2 minutes)")
+    rp.add_argument("--quick", action="store_true", help="reduced settings (about 20 s after the first run's compilation)")
 
     e = sub.add_parser("export-spice", help="write an ngspice netlist of a circuit file (run: ngspice -b -r OUT.raw FILE.cir)")
     e.add_argument("circuit", help="circuit file (TOML)")
@@ -98,6 +100,53 @@ def _parser():
     k.add_argument("--clear", action="store_true", help="delete the cached configurations")
     k.add_argument("--json", action="store_true")
     return p
+
+
+def _make_out_dir(path):
+    """Create the output directory (and its parents); a one-line error if it cannot be."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise PwlsimError(f"cannot create the output directory {path!r}: {exc.strerror or exc}") from None
+    if not os.access(path, os.W_OK):
+        raise PwlsimError(f"the output directory {path!r} is not writable")
+
+
+def _check_out_file(path):
+    """An output file's directory must exist, and the path must not be a directory."""
+    if os.path.isdir(path):
+        raise PwlsimError(f"--out {path!r} is a directory: give a file name")
+    out_dir = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(out_dir):
+        raise PwlsimError(f"output directory {out_dir!r} does not exist")
+
+
+def _write_atomic(path, text):
+    """Write a text file that appears under its name only when complete."""
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def _finite_json(o):
+    """The JSON tree with non-finite floats as null (JSON has no NaN or Infinity)."""
+    if isinstance(o, dict):
+        return {k: _finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite_json(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+def _json(o):
+    return json.dumps(_finite_json(json.loads(json.dumps(o, default=float))), allow_nan=False)
 
 
 def _cmd_cache(a):
@@ -118,7 +167,7 @@ def _cmd_cache(a):
                 raise PwlsimError(f"configuration cache: cannot remove {f} ({exc.strerror})") from None
     info = {"directory": d, "enabled": d is not None, "models": len(files), "bytes": size, "removed": removed}
     if a.json:
-        print(json.dumps(info))
+        print(_json(info))
     elif d is None:
         print("configuration cache: off (PWLSIM_CACHE_DIR)")
     else:
@@ -131,19 +180,17 @@ def _cmd_simulate(a):
     from .circuit import load_circuit
 
     cf = load_circuit(a.circuit)
-    t_end = a.t_end or cf.simulation.get("t_end")
-    dt = a.dt or cf.simulation.get("dt")
+    t_end = a.t_end if a.t_end is not None else cf.simulation.get("t_end")
+    dt = a.dt if a.dt is not None else cf.simulation.get("dt")
     if t_end is None or dt is None:
         raise PwlsimError(f"{a.circuit}: give --t-end and --dt (the file has no [simulation] defaults)")
-    dec = a.decimation or cf.simulation.get("decimation", 1)
-    out_dir = os.path.dirname(os.path.abspath(a.out))
-    if not os.path.isdir(out_dir):
-        raise PwlsimError(f"output directory {out_dir!r} does not exist")
+    dec = a.decimation if a.decimation is not None else cf.simulation.get("decimation", 1)
+    _check_out_file(a.out)
     res = simulate(cf.circuit, t_end=t_end, dt=dt, controls=cf.controls, probes=a.probe, decimation=dec,
                    out=a.out, keep=False, progress=not a.no_progress and sys.stderr.isatty())
     summ = res.summary()
     if a.json:
-        print(json.dumps(summ, default=float))
+        print(_json(summ))
     else:
         st = res.stats
         print(f"{a.out}: {summ['t_end']:.6g} s simulated, {st['steps']} steps, {st['events']} events, "
@@ -159,7 +206,7 @@ def _cmd_info(a):
     s = r.summary()
     s["integrals"] = len(r.integral_names)
     if a.json:
-        print(json.dumps(s, default=float))
+        print(_json(s))
     else:
         print(f"{a.file}: circuit {s['circuit']!r}, pwlsim {r.meta.get('pwlsim_version')}")
         print(f"  {s['samples']} samples to t = {s['t_end']:.6g} s; probes: {', '.join(s['probes'])}")
@@ -173,17 +220,12 @@ def _cmd_export_spice(a):
     from .spice import export_spice
 
     cf = load_circuit(a.circuit)
-    t_end = a.t_end or cf.simulation.get("t_end")
+    t_end = a.t_end if a.t_end is not None else cf.simulation.get("t_end")
     if t_end is None:
         raise PwlsimError(f"{a.circuit}: give --t-end (the file has no [simulation] t_end)")
-    out_dir = os.path.dirname(os.path.abspath(a.out))
-    if not os.path.isdir(out_dir):
-        raise PwlsimError(f"output directory {out_dir!r} does not exist")
+    _check_out_file(a.out)
     txt = export_spice(cf.circuit, cf.controls, t_end, a.dt_max, probes=a.probe)
-    tmp = f"{a.out}.tmp-{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write(txt)
-    os.replace(tmp, a.out)
+    _write_atomic(a.out, txt)
     print(f"{a.out}: ngspice netlist of {cf.circuit.name!r}, t_end {t_end:.6g} s, dt_max {a.dt_max:.3g} s")
     return 0
 
@@ -198,7 +240,7 @@ def _cmd_demo(a):
     from ._simulate import simulate
     from .circuit import load_circuit
 
-    os.makedirs(a.out, exist_ok=True)
+    _make_out_dir(a.out)
     cf = load_circuit(bundled_file("buck.toml"))
     h5 = os.path.join(a.out, "demo.h5")
     res = simulate(cf.circuit, controls=cf.controls, out=h5, **cf.simulation)
@@ -219,7 +261,7 @@ def _cmd_demo(a):
     summ = res.summary()
     summ["plot"] = png
     if a.json:
-        print(json.dumps(summ, default=float))
+        print(_json(summ))
     else:
         print(f"wrote {h5} and {png}: {res.stats['steps']} steps, {res.stats['events']} events, "
               f"{res.stats['wall_time_s']:.3f} s wall, energy residual {res.energy['relative_residual']:.1e}")
@@ -230,7 +272,7 @@ def _cmd_study(a):
     from .scenario import load_scenario
 
     sc = load_scenario(a.scenario)
-    os.makedirs(a.out, exist_ok=True)
+    _make_out_dir(a.out)
     if a.cmd == "fig5":
         from .studies import run_fig5
 
@@ -258,7 +300,7 @@ def _cmd_study(a):
         res = run_fig7(a.out, sc)
         line = "wrote fig7.png"
     if a.json:
-        print(json.dumps(res, default=float))
+        print(_json(res))
     else:
         print(f"{a.cmd} -> {a.out}: {line}")
     return 0
@@ -270,23 +312,15 @@ def _cmd_cycle_switching(a):
     from .studies._cycle_switching import run_cycle_switching
 
     sc = load_scenario(a.scenario)
-    try:  # the output directory first: the run takes minutes
-        os.makedirs(a.out, exist_ok=True)
-    except OSError as exc:
-        raise PwlsimError(f"cannot create the output directory {a.out!r}: {exc}") from None
-    if not os.access(a.out, os.W_OK):
-        raise PwlsimError(f"the output directory {a.out!r} is not writable")
+    _make_out_dir(a.out)  # the output directory first: the run takes minutes
     res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty(), system=a.system)
     res.pop("_series")
     res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency(a.system)["eta"]
     suffix = "" if a.system == "conventional" else "_dual_inverter"
     path = os.path.join(a.out, f"cycle_switching_{a.cycle}{suffix}.json")
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w") as f:
-        json.dump(res, f, indent=1, default=float)
-    os.replace(tmp, path)
+    _write_atomic(path, json.dumps(res, indent=1, default=float))
     if a.json:
-        print(json.dumps(res, default=float))
+        print(_json(res))
     else:
         print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
@@ -297,14 +331,26 @@ def _cmd_cycle_switching(a):
 def _cmd_reproduce(a):
     from .studies._reproduce import run_reproduce
 
+    _make_out_dir(a.out)
     out = run_reproduce(a.out, a.scenario, quick=a.quick, progress=sys.stderr.isatty())
     print(f"wrote {os.path.join(a.out, 'REPORT.md')} ({', '.join(f'{k} {v:.1f} s' for k, v in out['wall_s'].items())})")
     return 0
 
 
+def _raise_terminated(signum, frame):
+    raise Interrupted(signum)
+
+
+_raise_terminated._pwlsim_raise = True  # (pwlsim.simulate defers it to a kernel return)
+
+
 def main(argv=None):
     """Entry point of the ``pwlsim`` console script."""
     args = _parser().parse_args(argv)
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM as an interrupt: a run stops cleanly (no temporary file left behind)
+        old_term = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return {"simulate": _cmd_simulate, "info": _cmd_info, "demo": _cmd_demo, "export-spice": _cmd_export_spice,
                 "fig5": _cmd_study,
@@ -315,9 +361,19 @@ def main(argv=None):
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"pwlsim: error: {msg}\n")
         return 2
-    except KeyboardInterrupt:  # pragma: no cover
+    except OSError as exc:  # a file the command writes or reads (disk full, permissions, ...)
+        where = f": {exc.filename!r}" if getattr(exc, "filename", None) else ""
+        sys.stderr.write(f"pwlsim: error: {exc.strerror or ' '.join(str(exc).split())}{where}\n")
+        return 2
+    except KeyboardInterrupt as exc:
+        if getattr(exc, "signum", signal.SIGINT) == signal.SIGTERM:
+            sys.stderr.write("pwlsim: terminated\n")
+            return 128 + signal.SIGTERM
         sys.stderr.write("pwlsim: interrupted\n")
         return 130
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -91,9 +91,10 @@ class Result:
         return {
             "circuit": self.meta.get("circuit"),
             "t_end": float(self.t[-1]) if len(self.t) else float(self.meta.get("t_end", 0.0)),
-            "samples": int(len(self.t)),
+            # (a run streamed to its file with keep=False holds no arrays: its counts)
+            "samples": int(len(self.t)) if len(self.t) else int(self.stats.get("samples", 0)),
             "probes": list(self.signal_names),
-            "events": int(len(self.events)),
+            "events": int(self.stats.get("events", len(self.events))),
             "stats": self.stats,
             "energy": self.energy,
             "path": self.path,
@@ -109,6 +110,8 @@ class ResultWriter:
         d = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(d):
             raise ResultFileError(f"output directory {d!r} does not exist")
+        if os.path.isdir(self.path):
+            raise ResultFileError(f"output path {self.path!r} is a directory: give a file name such as run.h5")
         import h5py  # (at first use: ~40 ms of import pwlsim, not needed to simulate)
 
         try:
@@ -148,11 +151,13 @@ class ResultWriter:
         f.create_dataset("event_config", shape=(0,), maxshape=(None,), dtype="i8", chunks=(8192,), **kw)
         f.attrs["devices"] = json.dumps(list(device_names))
 
-    @staticmethod
-    def _append(ds, arr):
+    def _append(self, ds, arr):
         n = ds.shape[0]
-        ds.resize(n + arr.shape[0], axis=0)
-        ds[n:] = arr
+        try:
+            ds.resize(n + arr.shape[0], axis=0)
+            ds[n:] = arr
+        except (OSError, RuntimeError, ValueError) as exc:  # e.g. the disk is full
+            raise ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:200]}") from None
 
     def append_samples(self, t, signals, integrals):
         if len(t):
@@ -167,13 +172,16 @@ class ResultWriter:
 
     def finish(self, stats, energy, final_state=None, state_names=()):
         f = self.f
-        f.attrs["stats"] = json.dumps(stats, default=_json_default)
-        f.attrs["energy"] = json.dumps(energy, default=_json_default)
-        if final_state is not None:
-            f.create_dataset("final_state", data=np.asarray(final_state))
-            f["final_state"].attrs["names"] = json.dumps(list(state_names))
-        f.close()
-        os.replace(self.tmp, self.path)
+        try:
+            f.attrs["stats"] = json.dumps(stats, default=_json_default)
+            f.attrs["energy"] = json.dumps(energy, default=_json_default)
+            if final_state is not None:
+                f.create_dataset("final_state", data=np.asarray(final_state))
+                f["final_state"].attrs["names"] = json.dumps(list(state_names))
+            f.close()
+            os.replace(self.tmp, self.path)
+        except (OSError, RuntimeError, ValueError) as exc:
+            raise ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:200]}") from None
 
     def abort(self):
         try:
@@ -233,5 +241,7 @@ def load_result(path):
                 state_names=sn,
                 path=path,
             )
+    except (KeyError, ValueError) as exc:  # the format tag, but not every part of the layout
+        raise ResultFileError(f"{path!r} is an incomplete or damaged pwlsim result file ({exc})") from None
     except OSError as exc:
         raise ResultFileError(f"cannot read {path!r}: {exc}") from None

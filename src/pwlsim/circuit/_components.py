@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .._errors import CircuitError
 
 __all__ = [
@@ -45,12 +47,19 @@ def _check_node(comp, node):
         raise CircuitError(f"{comp}: node name {node!r} must be a non-empty string without spaces")
 
 
-def _positive(comp, pname, value, allow_zero=False):
-    """Validate a physical parameter: finite, > 0 (or >= 0)."""
+def _number(comp, pname, value):
+    """float(value) for a real number (not a bool or a string, which float() would take)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise CircuitError(f"{comp}: parameter {pname} must be a number, got {value!r}")
     try:
-        v = float(value)
+        return float(value)
     except (TypeError, ValueError):
         raise CircuitError(f"{comp}: parameter {pname} must be a number, got {value!r}") from None
+
+
+def _positive(comp, pname, value, allow_zero=False):
+    """Validate a physical parameter: finite, > 0 (or >= 0)."""
+    v = _number(comp, pname, value)
     if not math.isfinite(v) or (v < 0 or (v == 0 and not allow_zero)):
         bound = ">= 0" if allow_zero else "> 0"
         raise CircuitError(f"{comp}: parameter {pname} must be finite and {bound}, got {value!r}")
@@ -58,10 +67,7 @@ def _positive(comp, pname, value, allow_zero=False):
 
 
 def _finite(comp, pname, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise CircuitError(f"{comp}: parameter {pname} must be a number, got {value!r}") from None
+    v = _number(comp, pname, value)
     if not math.isfinite(v):
         raise CircuitError(f"{comp}: parameter {pname} must be finite, got {value!r}")
     return v
@@ -256,6 +262,15 @@ def _source_fields(comp):
         object.__setattr__(comp, "frequency", _finite(comp.name, "frequency", comp.frequency))
     if comp.waveform == "signal" and (not isinstance(comp.signal, str) or not comp.signal):
         raise CircuitError(f"{comp.name}: a source with waveform 'signal' needs a signal name")
+    # parameters the waveform does not use are refused, not ignored (a forgotten
+    # waveform = "sine" would otherwise give a DC source without a word)
+    unused = [p for p in ("amplitude", "frequency", "phase") if comp.waveform != "sine" and getattr(comp, p) != 0.0]
+    if comp.waveform != "signal" and comp.signal:
+        unused.append("signal")
+    if unused:
+        raise CircuitError(f"{comp.name}: {', '.join(unused)} given, but waveform {comp.waveform!r} does not use "
+                           f"{'it' if len(unused) == 1 else 'them'} (waveform 'sine' takes amplitude, frequency and "
+                           "phase; 'signal' takes signal)")
 
 
 def _source_primitives(comp, kind):
@@ -462,6 +477,8 @@ class Transistor(Component):
         _gate_name(self.name, self.gate)
         for p in ("V_ce0", "R_on", "V_f", "R_D"):
             object.__setattr__(self, p, _positive(self.name, p, getattr(self, p), allow_zero=True))
+        if not isinstance(self.antiparallel, (bool, np.bool_)):
+            raise CircuitError(f"{self.name}: parameter antiparallel must be true or false, got {self.antiparallel!r}")
 
     def nodes(self):
         return (self.collector, self.emitter)

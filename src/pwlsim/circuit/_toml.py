@@ -89,9 +89,12 @@ def _build_pmsm(where, entry):
         if "L_d" in entry or "L_q" in entry:
             raise CircuitError(f"{where}: give L_s or L_d/L_q, not both")
         kw["L_d"] = kw["L_q"] = entry["L_s"]
+    terms = entry["terminals"]
+    if not isinstance(terms, list) or not all(isinstance(t, str) for t in terms):
+        raise CircuitError(f"{where}: terminals must be a list of node names, e.g. [\"a\", \"b\", \"c\"], got {terms!r}")
     try:
         motor = PMSMParams(**kw)
-        return PMSM(entry["name"], tuple(entry["terminals"]), motor, entry["n_rpm"], entry.get("theta0", 0.0))
+        return PMSM(entry["name"], tuple(terms), motor, entry["n_rpm"], entry.get("theta0", 0.0))
     except (CircuitError, ParameterError, TypeError, ValueError) as exc:
         raise CircuitError(f"{where}: {exc}") from None
 
@@ -112,6 +115,8 @@ def _resolve_control_entry(where, typ, entry, circuit):
         nseg = entry.pop("n_segments", 8)
         if not isinstance(fc, dict):
             raise CircuitError(f"{where}: fuel_cell must be a table of FuelCellParams values")
+        if isinstance(nseg, bool) or not isinstance(nseg, int) or nseg < 1:
+            raise CircuitError(f"{where}: n_segments must be an integer >= 1, got {nseg!r}")
         try:
             entry["pwl"] = FuelCellParams(**fc).pwl(int(nseg))
         except (ParameterError, TypeError, ValueError) as exc:
@@ -205,6 +210,8 @@ def loads_circuit(text, path=None):
     circuit.probe(*probes)
     ctypes = _control_types()
     controls = []
+    if not isinstance(doc.get("controls", []), list):
+        raise CircuitError(f"{src}: 'controls' must be an array of tables ([[controls]])")
     for i, entry in enumerate(doc.get("controls", [])):
         if not isinstance(entry, dict):
             raise CircuitError(f"{src}: controls[{i}] must be a table")
@@ -215,7 +222,9 @@ def loads_circuit(text, path=None):
         cls = ctypes[typ.lower()]
         entry = _resolve_control_entry(where, typ.lower(), entry, circuit)
         if cls.__name__ == "GateSchedule" and "edges" in entry:
-            entry = {**entry, "edges": tuple(tuple(e) if isinstance(e, list) else e for e in entry["edges"])}
+            if not isinstance(entry["edges"], list) or not all(isinstance(e, list) for e in entry["edges"]):
+                raise CircuitError(f"{where}: edges must be a list of [t, gate, state] triples, got {entry['edges']!r}")
+            entry = {**entry, "edges": tuple(tuple(e) for e in entry["edges"])}
         controls.append(_build(cls, where, entry))
     sim = doc.get("simulation", {})
     if not isinstance(sim, dict):

@@ -169,6 +169,12 @@ class FOC(ControlBlock):
     def required_probes(self, net):
         return self._phase_probes() + ([self.u_dc_probe] if self.u_dc_probe else [])
 
+    def bus_reads(self):
+        return tuple(s for s in (self.i_q_ref_signal, self.i_d_ref_signal) if s)
+
+    def bus_writes(self):
+        return tuple(f"{self.inverter}.{q}" for q in ("i_d", "i_q", "v_d", "v_q", "P_e"))
+
     def compile(self, netlist, bus=None, probes=None):
         rows = [_row(probes, p) for p in self._phase_probes()]
         u_row = _row(probes, self.u_dc_probe) if self.u_dc_probe else -1
@@ -231,10 +237,20 @@ class BoostCurrentControl(ControlBlock):
         _num("BoostCurrentControl", "L", self.L, 0.0, None, lo_open=True)
         _num("BoostCurrentControl", "v_out", self.v_out, 0.0, None, lo_open=True)
         _num("BoostCurrentControl", "i_ref", self.i_ref, 0.0)
+        if self.p_ref_signal and self.i_ref != 0.0:
+            raise ParameterError("BoostCurrentControl: give either i_ref (a constant current reference) or "
+                                 f"p_ref_signal (a power reference on the bus), not both (i_ref = {self.i_ref!r}, "
+                                 f"p_ref_signal = {self.p_ref_signal!r})")
         _num("BoostCurrentControl", "d_max", self.d_max, 0.0, 1.0, lo_open=True)
 
     def required_probes(self, net):
         return [f"I({self.inductor})", self.v_in_probe] + ([self.v_out_probe] if self.v_out_probe else [])
+
+    def bus_reads(self):
+        return (self.p_ref_signal,) if self.p_ref_signal else ()
+
+    def bus_writes(self):
+        return (f"{self.gate}.duty", f"{self.gate}.i_ref")
 
     def compile(self, netlist, bus=None, probes=None):
         alpha = self.alpha_c or 2 * math.pi * self.f_sw / 20
@@ -343,6 +359,12 @@ class DualInverterControl(ControlBlock):
         extra = [p for p in (self.u_fc_probe, self.u_bat_probe, self.i_fc_probe) if p]
         return self._phase_probes() + extra
 
+    def bus_reads(self):
+        return tuple(s for s in (self.p_ref_signal, self.i_q_ref_signal, self.i_d_ref_signal) if s)
+
+    def bus_writes(self):
+        return tuple(f"dual.{q}" for q in ("i_d", "i_q", "P_fc", "m_fc", "m_bat", "P_e"))
+
     def compile(self, netlist, bus=None, probes=None):
         rows = [_row(probes, p) for p in self._phase_probes()]
         r_ufc = _row(probes, self.u_fc_probe) if self.u_fc_probe else -1
@@ -438,6 +460,9 @@ class SupervisorBlock(ControlBlock):
         _num("SupervisorBlock", "f_s", self.f_s, 0.0, None, lo_open=True)
         _num("SupervisorBlock", "p_fc0", self.p_fc0, 0.0)
 
+    def bus_reads(self):
+        return (self.demand_signal,)
+
     def initial_bus(self):
         return {self.out_signal: self.p_fc0}
 
@@ -454,6 +479,10 @@ class _SpeedBlock(ControlBlock):
         if not getattr(self.machine, "speed_signal", ""):
             raise ParameterError(f"{owner}: the machine {getattr(self.machine, 'name', '?')!r} has no speed_signal")
         _num(owner, "f_s", self.f_s, 0.0, None, lo_open=True)
+
+    def bus_writes(self):
+        sig = self.machine.speed_signal
+        return (sig, f"{sig}.theta", f"{sig}.t")
 
     def _par(self, bus, mode, J, B, T_load, iq_bus, pts_t, pts_w):
         m = self.machine
@@ -535,6 +564,9 @@ class MechanicalLoad(_SpeedBlock):
         _num("MechanicalLoad", "J", self.J, 0.0, None, lo_open=True)
         _num("MechanicalLoad", "B_visc", self.B_visc, 0.0)
         _num("MechanicalLoad", "T_load", self.T_load)
+
+    def bus_reads(self):
+        return (self.torque_current_signal,)
 
     def compile(self, netlist, bus=None, probes=None):
         if bus is None or self.torque_current_signal not in bus:

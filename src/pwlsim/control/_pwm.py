@@ -19,10 +19,24 @@ __all__ = ["PWM", "GateSchedule", "SPWM3", "ControlBlock"]
 
 
 class ControlBlock:
-    """Protocol of in-kernel blocks: ``compile(netlist) -> (kind, params, n_state, t_first)``."""
+    """Protocol of in-kernel blocks: ``compile(netlist) -> (kind, params, n_state, t_first)``.
+
+    Blocks that use the signal bus say which signals they read and write
+    (:meth:`bus_reads`, :meth:`bus_writes`), so that :func:`pwlsim.simulate` can
+    refuse a read of a signal nothing writes (a misspelt name would read 0).
+    """
 
     def compile(self, netlist):  # pragma: no cover - protocol
         raise NotImplementedError
+
+    def bus_reads(self):
+        """Bus signals this block reads (names); checked against the writers."""
+        return ()
+
+    def bus_writes(self):
+        """Bus signals this block writes (names); by default those it initialises."""
+        init = getattr(self, "initial_bus", None)
+        return tuple(init()) if init is not None else ()
 
 
 def _gate(netlist, owner, name):
@@ -32,6 +46,8 @@ def _gate(netlist, owner, name):
 
 
 def _num(owner, pname, v, lo=None, hi=None, lo_open=False):
+    if isinstance(v, (bool, np.bool_, str, bytes)):  # (float() would take them)
+        raise ParameterError(f"{owner}: {pname} must be a number, got {v!r}")
     try:
         f = float(v)
     except (TypeError, ValueError):
@@ -81,8 +97,16 @@ class PWM(ControlBlock):
     def compile(self, netlist):
         g = _gate(netlist, "PWM", self.gate)
         gc = _gate(netlist, "PWM", self.gate_comp) if self.gate_comp else -1
-        par = np.array([self.f_sw, self.duty, self.t0, g, gc, self.dead_time], float)
-        return BLK_PWM, par, 1, min(self.t0, 0.0) if self.t0 <= 0 else self.t0
+        t0 = self.t0
+        if t0 < 0.0:
+            # a phase shift: the last period start at or before t = 0 (the periods
+            # before it would only queue edges that are over before the run starts)
+            T = 1.0 / self.f_sw
+            t0 = t0 + math.floor(-t0 / T) * T
+            if t0 > 0.0:  # (rounding)
+                t0 -= T
+        par = np.array([self.f_sw, self.duty, t0, g, gc, self.dead_time], float)
+        return BLK_PWM, par, 1, t0
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,8 @@ ST_ERR_NONFINITE = 15
 ST_ERR_BLOCK = 16
 ST_ERR_STALL = 17  # too many sub-steps in one fixed step
 
+EDGE_QUEUE = 257  # rows of the caller's gate-edge queue eq (row 0: the count)
+
 # ---- integer state slots (ist)
 I_STEP = 0  # fixed-step index k (t_k = k h)
 I_MASK = 1  # present configuration
@@ -740,6 +742,7 @@ def run_kernel(
                 while blk_next[b] <= t + eps_t:
                     nxt = block_sample(blk_kind[b], blk_par[b], blk_st[b], t, y, bus, eq)
                     if nxt == -1.0:
+                        ist[I_ERR_DEV] = b
                         ist[I_EQ_N] = int(eq[0, 0])
                         return ST_ERR_QUEUE
                     if nxt == -2.0:

@@ -30,7 +30,9 @@ Method (per configuration, built lazily and cached by the kernel's request):
    ``x(tau) = Re V [e^{lam tau} V^-1 x0 + sum_k g(lam, s_k, tau) (V^-1 B)_k U_k]``,
    ``g = (e^{s tau} - e^{lam tau})/(s - lam)``. Sinusoidal sources thus cost no
    accuracy at any step. A configuration whose eigenvector matrix is
-   ill-conditioned (defective A) falls back to the augmented matrix exponential.
+   ill-conditioned (a defective A, e.g. exactly critically damped) is flagged, and
+   the kernel stops with an error naming it (perturb a component value): there is
+   no matrix-exponential fallback.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ __all__ = ["StateSpaceModel", "ConfigData", "DEV_SW", "DEV_T", "DEV_D", "clear_b
 DEV_SW, DEV_T, DEV_D = 0, 1, 2
 _DEV_KIND = {"SW": DEV_SW, "T": DEV_T, "D": DEV_D}
 
-#: eigenvector condition number above which the expm fallback is used
+#: eigenvector condition number above which a configuration is refused as defective
 COND_MAX = 1e9
 
 

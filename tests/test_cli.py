@@ -1,0 +1,105 @@
+"""The ``pwlsim`` command line: one-line errors with a non-zero exit for bad output
+paths, valid JSON, and interrupts (SIGINT, SIGTERM) that stop a run cleanly."""
+
+import glob
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pwlsim._paths import bundled_file
+from pwlsim.cli import _finite_json, main
+
+BUCK = str(bundled_file("buck.toml"))
+
+
+def _err(capsys):
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+def test_simulate_into_a_directory_is_refused_before_the_run(tmp_path, capsys):
+    assert main(["simulate", BUCK, "--t-end", "1e-3", "--out", str(tmp_path)]) == 2
+    assert "is a directory" in _err(capsys)
+    assert os.listdir(tmp_path) == []
+
+
+def test_export_spice_into_a_directory_is_refused(tmp_path, capsys):
+    assert main(["export-spice", BUCK, "--dt-max", "1e-7", "--out", str(tmp_path)]) == 2
+    assert "is a directory" in _err(capsys)
+    assert os.listdir(tmp_path) == [] and not glob.glob(str(tmp_path) + ".tmp-*")
+
+
+@pytest.mark.parametrize("cmd", ["table4", "demo", "reproduce"])
+def test_an_output_directory_that_is_a_file(tmp_path, capsys, cmd):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    args = [cmd, "--out", str(f)] + (["--quick"] if cmd == "reproduce" else [])
+    assert main(args) == 2
+    assert "cannot create the output directory" in _err(capsys)
+    assert f.read_text() == "x"
+
+
+def test_decimation_zero_is_an_error_not_the_default(tmp_path, capsys):
+    assert main(["simulate", BUCK, "--t-end", "1e-3", "--decimation", "0", "--out", str(tmp_path / "r.h5")]) == 2
+    assert "decimation" in _err(capsys)
+
+
+def test_json_output_has_no_nan():
+    doc = {"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -float("inf"), "e": 2}}
+    assert _finite_json(doc) == {"a": None, "b": [1.0, None], "c": {"d": None, "e": 2}}
+
+
+def test_info_of_an_incomplete_result_file(tmp_path, capsys):
+    import h5py
+
+    from pwlsim.result import FORMAT
+
+    p = tmp_path / "part.h5"
+
+    with h5py.File(p, "w") as f:
+        f.attrs["format"] = FORMAT  # the tag, but none of the datasets
+    assert main(["info", str(p)]) == 2
+    assert "incomplete or damaged" in _err(capsys)
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGTERM") or os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize(("sig", "code", "word"), [
+    (signal.SIGINT, 130, "interrupted"), (signal.SIGINT, 130, "interrupted"), (signal.SIGINT, 130, "interrupted"),
+    (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_mid_run_stops_it_and_writes_nothing(tmp_path, sig, code, word):
+    """Signalled while it streams its result, the run stops at the next return of the
+    kernel: exit 130 (SIGINT) or 143 (SIGTERM), one line on stderr, and neither the
+    file nor its temporary file left. (A SIGINT landing in h5py's weakref callbacks
+    was printed and dropped, and the run then finished and wrote its file; the
+    parametrisation repeats it, since that happened in two of three tries.)"""
+    out = tmp_path / "r.h5"
+    # default SIGINT handling in the child, as from a terminal
+    proc = subprocess.Popen([sys.executable, "-m", "pwlsim.cli", "simulate", BUCK, "--t-end", "20", "--dt", "1e-6",
+                             "--no-progress", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.default_int_handler))
+    try:
+        deadline = time.monotonic() + 120
+        size = 0
+        while time.monotonic() < deadline and proc.poll() is None:
+            tmp = glob.glob(str(out) + ".tmp-*")
+            size = os.path.getsize(tmp[0]) if tmp else 0
+            if size > 200_000:
+                break
+            time.sleep(0.01)
+        assert size > 200_000 and proc.poll() is None, proc.stderr.read().decode()[-2000:] if proc.poll() is not None else ""
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = err.decode().strip()
+    assert proc.returncode == code, err
+    assert err == f"pwlsim: {word}"
+    assert os.listdir(tmp_path) == []

@@ -8,12 +8,12 @@ are taken over whole electrical periods after the controllers have settled.
 
 from __future__ import annotations
 
-import json
 import os
 
 import h5py
 import numpy as np
 
+from .._atomic import atomic_path, savefig_atomic, write_json_atomic
 from .._simulate import simulate
 from ..machines import dq_transform, pmsm_torque
 from ..scenario import load_scenario
@@ -126,18 +126,15 @@ def run_fig5(out_dir, scenario=None, t_end=0.05, dt=1e-6, n_periods=2, interleav
     fig.suptitle(f"Fig. 5: motor phase voltage and current at {sc.operating_point.P_fc / 1e3:.0f} kW FC power "
                  f"({sc.operating_point.speed_rpm:.0f} rpm); ripple ratio dual/conventional = {out['ripple_ratio']:.2f}")
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fig5.png"), dpi=120)
+    savefig_atomic(fig, os.path.join(out_dir, "fig5.png"), dpi=120)
     plt.close(fig)
     h5 = os.path.join(out_dir, "fig5.h5")
-    tmp = h5 + f".tmp-{os.getpid()}"
-    with h5py.File(tmp, "w") as f:
+    with atomic_path(h5) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["description"] = "Fig. 5 waveforms over the measurement window"
         for name, w in wave.items():
             g = f.create_group(name)
             for k, unit in (("t", "s"), ("v", "V"), ("i", "A")):
                 g.create_dataset(k, data=w[k], compression="gzip")
                 g[k].attrs["unit"] = unit
-    os.replace(tmp, h5)
-    with open(os.path.join(out_dir, "fig5.json"), "w") as f:
-        json.dump(out, f, indent=2)
+    write_json_atomic(os.path.join(out_dir, "fig5.json"), out, indent=2)
     return out

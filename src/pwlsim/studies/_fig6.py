@@ -44,12 +44,12 @@ Every difference is decomposed with numbers taken from the same simulation:
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
+from .._atomic import atomic_path, savefig_atomic, write_json_atomic, write_text_atomic
 from .._errors import ParameterError
 from .._simulate import simulate
 from ..losses import boost_losses, extract_losses, inverter_losses
@@ -647,12 +647,12 @@ def _figure(path, out, sc):
                  f"power, "
                  f"{sc.operating_point.speed_rpm:.0f} rpm, {sc.operating_point.torque:.1f} N·m")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
 def _write_csv(path, out):
-    with open(path, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(["system", "component", "category", "analytic_consistent_W", "simulated_W",
                     "analytic_printed_W", "difference_pct"])
@@ -723,8 +723,7 @@ def _write_md(path, out):
               f"{', '.join(f'{x:.0f}' for x in ap['paper_ratio_speeds_rpm']) or 'no'} rpm; the dual drive reaches "
               f"P_fc = 50 kW with both inverters in the linear range only up to {ap['max_reachable_rpm']:.0f} rpm "
               f"(analytic). {sw['note']}", ""]
-    with open(path, "w") as f:
-        f.write("\n".join(L))
+    write_text_atomic(path, "\n".join(L))
 
 
 _READING = ("each inverter's own m and cos φ (positive-sequence fundamental of its pole voltages, reconstructed "
@@ -844,8 +843,5 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
     _figure(os.path.join(out_dir, "fig6.png"), out, sc)
     _write_csv(os.path.join(out_dir, "fig6.csv"), out)
     _write_md(os.path.join(out_dir, "fig6.md"), out)
-    tmp = os.path.join(out_dir, f"fig6.json.tmp-{os.getpid()}")
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(tmp, os.path.join(out_dir, "fig6.json"))
+    write_json_atomic(os.path.join(out_dir, "fig6.json"), out, indent=2)
     return out

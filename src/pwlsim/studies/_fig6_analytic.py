@@ -22,11 +22,11 @@ can reuse them: :func:`analytic_point_losses`, :func:`ratio_sweep`,
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_json_atomic
 from .._errors import ScenarioError
 from ..machines import steady_state_point
 from ..scenario import PHYSICAL_READINGS, PRINTED_READINGS, Readings, Scenario, load_scenario
@@ -275,5 +275,5 @@ def fig6_analytic(scenario: Scenario | None = None, out_dir=None, speeds_rpm=Non
     if out_dir is not None:
         p = Path(out_dir)
         p.mkdir(parents=True, exist_ok=True)
-        (p / "fig6_analytic.json").write_text(json.dumps(res, indent=2))
+        write_json_atomic(p / "fig6_analytic.json", res, indent=2)
     return res

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import savefig_atomic, write_json_atomic
 from ..scenario import Scenario, load_scenario
 from ._cycle import SYSTEMS, run_cycle
 
@@ -63,7 +63,7 @@ def run_fig7(out_dir, scenario: Scenario | None = None) -> dict:
     fig.suptitle("Drivetrain power loss in EPA cycles (analytic, eqs. 10-11; readings: "
                  + ", ".join(f"{k}={v}" for k, v in sc.readings.to_dict().items() if k in
                              ("motor_current", "m_cos_phi", "boost_ripple")) + ")", fontsize=9)
-    fig.savefig(out / "fig7.png", dpi=130)
+    savefig_atomic(fig, out / "fig7.png", dpi=130)
     plt.close(fig)
-    (out / "fig7.json").write_text(json.dumps(data))
+    write_json_atomic(out / "fig7.json", data)
     return data

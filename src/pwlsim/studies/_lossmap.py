@@ -121,6 +121,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_json_atomic, write_text_atomic
 from .._errors import ParameterError
 from ..scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -1106,8 +1107,8 @@ def run_table4_loss_map(out_dir, scenario: Scenario | None = None, *, loss_map: 
     if sc.supervisor.fc_limited != "curtail":
         doc["rules"]["policy_note"] = (f"the scenario's fc_limited = {sc.supervisor.fc_limited!r}: the analytic "
                                        "operating points include d-axis injection, the simulated map does not")
-    (out / "table4.json").write_text(json.dumps(doc, indent=2, default=_json_default))
-    (out / "table4.md").write_text(_markdown(doc, sc, systems))
+    write_json_atomic(out / "table4.json", doc, indent=2, default=_json_default)
+    write_text_atomic(out / "table4.md", _markdown(doc, sc, systems))
     return doc
 
 

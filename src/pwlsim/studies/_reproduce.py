@@ -9,11 +9,11 @@ assumptions, the readings and what explains each difference.
 from __future__ import annotations
 
 import datetime
-import json
 import os
 import time
 
 from .. import __version__
+from .._atomic import write_json_atomic, write_text_atomic
 from ..scenario import load_scenario
 
 __all__ = ["run_reproduce"]
@@ -56,13 +56,10 @@ def run_reproduce(out_dir, scenario_path=None, quick=False, progress=True):
             res[name] = run_fig7(out_dir, sc)
         wall[name] = time.perf_counter() - t0
     report = _report(sc, res, wall, scenario_path, quick)
-    tmp = os.path.join(out_dir, f"REPORT.md.tmp-{os.getpid()}")
-    with open(tmp, "w") as f:
-        f.write(report)
-    os.replace(tmp, os.path.join(out_dir, "REPORT.md"))
+    write_text_atomic(os.path.join(out_dir, "REPORT.md"), report)
     summary = {"wall_s": wall, "out_dir": out_dir}
-    with open(os.path.join(out_dir, "reproduce.json"), "w") as f:
-        json.dump({"wall_s": wall, "scenario": sc.name, "quick": quick, "pwlsim_version": __version__}, f, indent=2)
+    write_json_atomic(os.path.join(out_dir, "reproduce.json"),
+                      {"wall_s": wall, "scenario": sc.name, "quick": quick, "pwlsim_version": __version__}, indent=2)
     return summary
 
 

@@ -10,12 +10,12 @@ statement for each of the four numbers.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_json_atomic, write_text_atomic
 from .._errors import ParameterError
 from ..scenario import PHYSICAL_READINGS, READING_OPTIONS, Readings, Scenario, load_scenario
 from ._cycle import SYSTEMS, CycleResult, eq19_efficiency, run_cycle
@@ -218,8 +218,8 @@ def run_table4(out_dir, scenario: Scenario | None = None, tier: str = "analytic"
         "diagnostics": diag, "flags": flags, "statements": statements,
         "residual_W": {c: {s: base[c][s].residual for s in SYSTEMS} for c in CYCLES},
     }
-    (out / "table4.json").write_text(json.dumps(doc, indent=2, default=_json_default))
-    (out / "table4.md").write_text(_markdown(doc, sc))
+    write_json_atomic(out / "table4.json", doc, indent=2, default=_json_default)
+    write_text_atomic(out / "table4.md", _markdown(doc, sc))
     return doc
 
 

@@ -1,0 +1,58 @@
+"""Atomic output files: write to a temporary file in the same directory, then
+:func:`os.replace` it onto the final name.
+
+A failed write (an exception while serialising, a full disk, a file-size limit)
+leaves any previous file of that name intact and removes the temporary file, so a
+study never leaves a half-written output under its final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+__all__ = ["atomic_path", "write_text_atomic", "write_json_atomic", "savefig_atomic"]
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path next to `path` (same extension); replace `path` with it on success.
+
+    The temporary name is ``STEM.tmp-PID.EXT`` in the same directory (same file
+    system, so :func:`os.replace` is atomic; the extension lets writers such as
+    matplotlib infer the format).  On any exception the temporary file is removed
+    and the exception propagates; `path` is untouched.
+    """
+    path = Path(os.fspath(path))
+    tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text_atomic(path, text, encoding="utf-8", newline=None):
+    """Write `text` to `path` atomically (see :func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding=encoding, newline=newline) as f:
+            f.write(text)
+
+
+def write_json_atomic(path, obj, **dump_kw):
+    """``json.dump(obj, ...)`` to `path` atomically; `dump_kw` go to :func:`json.dump`."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(obj, f, **dump_kw)
+
+
+def savefig_atomic(fig, path, **kw):
+    """``fig.savefig`` to `path` atomically (format from the extension of `path`)."""
+    path = Path(os.fspath(path))
+    kw.setdefault("format", path.suffix.lstrip(".") or None)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kw)

@@ -1,0 +1,109 @@
+"""Atomic study outputs: a failed write keeps the previous file and leaves no temporary file."""
+
+import json
+
+import pytest
+
+from pwlsim._atomic import atomic_path, savefig_atomic, write_json_atomic, write_text_atomic
+
+
+class _Boom:
+    """Serialises to nothing: json.dump has written part of the document when it hits this."""
+
+
+def _fail(o):
+    raise RuntimeError("serialiser failed midway")
+
+
+def test_json_failure_midway_keeps_previous_file(tmp_path):
+    p = tmp_path / "table4.json"
+    write_json_atomic(p, {"a": 1})
+    before = p.read_bytes()
+    # a large prefix is written (and flushed in chunks) before the object that fails
+    doc = {"big": list(range(200_000)), "z": _Boom()}
+    with pytest.raises(RuntimeError, match="midway"):
+        write_json_atomic(p, doc, indent=2, default=_fail)
+    assert p.read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["table4.json"]
+
+
+def test_text_write_failure_keeps_previous_file(tmp_path, monkeypatch):
+    p = tmp_path / "REPORT.md"
+    p.write_text("old report")
+
+    class Half:
+        def __init__(self, f):
+            self.f = f
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *a):
+            self.f.close()
+
+        def write(self, s):
+            self.f.write(s[: len(s) // 2])
+            self.f.flush()
+            raise OSError(27, "File too large")
+
+    import builtins
+
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, "open", lambda *a, **k: Half(real_open(*a, **k)))
+    with pytest.raises(OSError, match="too large"):
+        write_text_atomic(p, "new report " * 1000)
+    monkeypatch.undo()
+    assert p.read_text() == "old report"
+    assert [x.name for x in tmp_path.iterdir()] == ["REPORT.md"]
+
+
+def test_success_replaces_and_keeps_extension(tmp_path):
+    p = tmp_path / "fig.json"
+    seen = []
+    with atomic_path(p) as tmp:
+        seen.append(tmp)
+        assert tmp.parent == tmp_path and tmp.suffix == ".json" and tmp != p
+        tmp.write_text("{}")
+    assert json.loads(p.read_text()) == {} and not seen[0].exists()
+    write_text_atomic(p, "x")
+    assert p.read_text() == "x"
+
+
+def test_savefig_failure_keeps_previous_figure(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    p = tmp_path / "fig5.png"
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    savefig_atomic(fig, p, dpi=50)
+    before = p.read_bytes()
+    assert before[:8] == b"\x89PNG\r\n\x1a\n"  # format from the extension, not the temp name
+    with pytest.raises(Exception):
+        savefig_atomic(fig, p, dpi=50, metadata={"Software": object()})  # fails while encoding
+    plt.close(fig)
+    assert p.read_bytes() == before
+    assert [x.name for x in tmp_path.iterdir()] == ["fig5.png"]
+
+
+def test_study_writes_table4_atomically(tmp_path, monkeypatch):
+    """run_table4 leaves the previous table4.json intact when serialising fails midway."""
+    from pwlsim.studies import _table4
+
+    out = tmp_path / "t4"
+    out.mkdir()
+    (out / "table4.json").write_text('{"previous": true}')
+    real = _table4.write_json_atomic
+
+    def failing(path, obj, **kw):
+        kw["default"] = _fail
+        obj = dict(obj, zz_unserialisable=_Boom())
+        return real(path, obj, **kw)
+
+    monkeypatch.setattr(_table4, "write_json_atomic", failing)
+    with pytest.raises(RuntimeError, match="midway"):
+        _table4.run_table4(out)
+    assert json.loads((out / "table4.json").read_text()) == {"previous": True}
+    assert [x.name for x in out.iterdir()] == ["table4.json"]

@@ -135,6 +135,7 @@ def test_assumptions_marked_in_toml_comments_with_effect():
     (S.SupervisorSection, ["P_min", "tau_f", "dP_max", "demand", "fc_limited"]),
     (S.OperatingPoint, ["speed_rpm", "torque"]),
     (S.DCLinkParams, ["C_fc", "R_esr_fc", "C_bat_dual"]),
+    (S.SwitchingModel, [f.name for f in __import__("dataclasses").fields(S.SwitchingModel)]),
     (S.BatterySection, ["R_int"]),
     (S.Readings, list(S.READING_OPTIONS)),
 ])
@@ -273,3 +274,87 @@ def test_device_and_cycle_roles(sc):
         sc.device("motor")
     with pytest.raises(ScenarioError, match="cycles.rural"):
         sc.cycle("rural")
+
+
+# ---------------------------------------------------------------- review fixes
+def test_switching_model_defaults_are_the_control_blocks_defaults(sc):
+    """The [switching_model] assumptions reproduce the values the studies hard-coded before."""
+    from pwlsim.control import FOC
+    from pwlsim.sources import DEFAULT_PWL_SEGMENTS
+
+    sm = sc.switching_model
+    assert sm.interleave is True and sm.pulse_inhibit is True
+    assert (sm.f_fc_update, sm.f_supervisor, sm.fc_R_series_window) == (20e3, 1e3, 0.3)
+    assert sm.fc_pwl_segments == DEFAULT_PWL_SEGMENTS
+    foc = {f.name: f.default for f in __import__("dataclasses").fields(FOC)}
+    assert (sm.sampling, sm.delay, sm.dead_time) == (foc["sampling"], foc["delay"], foc["dead_time"])
+    assert sm.alpha_c(20e3) == 2 * math.pi * 20e3 / 20  # the blocks' default bandwidth, bit for bit
+
+
+def test_studies_read_the_switching_model(sc):
+    from pwlsim.studies import build_conventional, build_dual_inverter
+
+    s2 = sc.with_overrides({"switching_model.interleave": False, "switching_model.f_fc_update": 10e3,
+                            "switching_model.dead_time": 1e-6, "switching_model.bandwidth_divisor": 40.0,
+                            "switching_model.fc_pwl_segments": 5})
+    d = {type(c).__name__: c for c in build_dual_inverter(s2).controls}
+    assert d["DualInverterControl"].interleave is False and d["DualInverterControl"].dead_time == 1e-6
+    assert d["DualInverterControl"].alpha_c == pytest.approx(2 * math.pi * 10e3 / 40)
+    assert d["FuelCellThevenin"].f_s == 10e3 and d["FuelCellThevenin"].pwl.n_segments == 5
+    c = {type(x).__name__: x for x in build_conventional(s2).controls}
+    assert c["BoostCurrentControl"].alpha_c == pytest.approx(2 * math.pi * 20e3 / 40)
+    assert c["FOC"].dead_time == 1e-6
+
+
+@pytest.mark.parametrize("dotted,value", [
+    ("switching_model.interleave", 1), ("switching_model.sampling", "natural"), ("switching_model.delay", 2),
+    ("switching_model.dead_time", -1e-6), ("switching_model.dead_time", 1e-4),
+    ("switching_model.bandwidth_divisor", 1.0), ("switching_model.fc_pwl_segments", 1),
+    ("switching_model.fc_R_series_window", 1.0), ("switching_model.f_supervisor", 0.0),
+    ("switching_model.pulse_inhibit", "yes"),
+])
+def test_bad_switching_model_named(doc, dotted, value):
+    with pytest.raises(ScenarioError, match=re.escape(dotted)):
+        scenario_from_dict(_with(doc, dotted, value))
+
+
+def test_c_fc_zero_rejected_naming_the_key(doc):
+    with pytest.raises(ScenarioError, match=r"dc_link\.C_fc: must be > 0"):
+        scenario_from_dict(_with(doc, "dc_link.C_fc", 0.0))
+
+
+def test_battery_capacitor_used_and_needs_internal_resistance(doc, sc):
+    from pwlsim.studies import build_conventional, build_dual_inverter
+
+    with pytest.raises(ScenarioError, match=r"dc_link\.C_bat_dual.*battery\.R_int_dual"):
+        scenario_from_dict(_with(doc, "dc_link.C_bat_dual", 1e-3))
+    assert "Cbat" not in {c.name for c in build_dual_inverter(sc).circuit.components}
+    s2 = sc.with_overrides({"battery.R_int_dual": 0.05, "dc_link.C_bat_dual": 2e-3,
+                            "battery.R_int_conventional": 0.1, "dc_link.C_bat_conventional": 1e-3})
+    dual = {c.name: c for c in build_dual_inverter(s2).circuit.components}
+    conv = {c.name: c for c in build_conventional(s2).circuit.components}
+    assert dual["Cbat"].C == 2e-3 and (dual["Cbat"].n1, dual["Cbat"].n2) == ("pb", "nb")
+    assert conv["Cbat"].C == 1e-3 and (conv["Cbat"].n1, conv["Cbat"].n2) == ("p", "0")
+
+
+def test_non_utf8_file_named(tmp_path):
+    p = tmp_path / "utf16.toml"
+    p.write_text(REPO_FILE.read_text(encoding="utf-8"), encoding="utf-16")
+    with pytest.raises(ScenarioError, match=re.escape(str(p)) + r": scenario file is not UTF-8"):
+        load_scenario(p)
+
+
+@pytest.mark.parametrize("dotted,value", [
+    ("vehicle.M_car", 1e300), ("vehicle.rho_air", 1e200), ("converters.f_sw_dual", 1e12),
+    ("vehicle.gear_ratio", 1e6),
+])
+def test_absurd_finite_values_rejected_naming_the_key(doc, dotted, value):
+    with pytest.raises(ScenarioError, match=re.escape(dotted) + r": must be <="):
+        scenario_from_dict(_with(doc, dotted, value))
+
+
+def test_absurd_cycle_speed_named(doc, tmp_path):
+    csv = tmp_path / "huge.csv"
+    csv.write_text("time_s,speed_m_per_s\n0,0\n1,1e200\n2,0\n")
+    with pytest.raises(ScenarioError, match=r"cycles\.highway: .*1e\+200 m/s"):
+        scenario_from_dict(_with(doc, "cycles.highway", str(csv)))

@@ -9,7 +9,9 @@ with its reasoning and expected effect (TOML comments, the docstrings below and
 :data:`ASSUMPTION_NOTES`).
 
 Validation: every key is required; an unknown key, a wrong type, a non-finite
-number, a non-positive inductance (or any other out-of-range value), an unknown
+number, a non-positive inductance (or any other out-of-range value, including a
+finite but physically absurd one above the generous bounds of ``_UPPER_BOUNDS``,
+e.g. a car above 100 t or a drive cycle above 100 m/s), an unknown
 device or option, an FC operating power above the stack rating, or a Fig. 6
 operating point the drives cannot reach raises :class:`~pwlsim.ScenarioError`
 naming the dotted key (e.g. ``motor.L_s``).
@@ -42,6 +44,7 @@ __all__ = [
     "SupervisorSection",
     "OperatingPoint",
     "DCLinkParams",
+    "SwitchingModel",
     "CycleNames",
     "Readings",
     "PRINTED_READINGS",
@@ -67,10 +70,11 @@ READING_OPTIONS: dict[str, tuple[str, ...]] = {
 }
 _DEMAND_OPTIONS = ("motor_electrical", "mechanical", "fc_capability")
 _FC_LIMITED_OPTIONS = ("inject", "curtail")
+_SAMPLING_OPTIONS = ("regular_asymmetric", "regular_symmetric")
 
 # ---------------------------------------------------------------- schema
-# rule: ("float", kind) kind in pos | nonneg | frac | mmax ; ("int", "pos") ; ("str",) ;
-# ("choice", options) ; ("device",) ; ("cycle",)
+# rule: ("float", kind) kind in pos | nonneg | frac | window | mmax | bw ; ("int", "pos" | "ge2" | "delay") ;
+# ("bool",) ; ("str",) ; ("choice", options) ; ("device",) ; ("cycle",)
 _F = lambda kind: ("float", kind)  # noqa: E731
 _SCHEMA: dict[str, dict[str, tuple]] = {
     "": {"schema": ("str",), "name": ("str",), "description": ("str",)},
@@ -91,11 +95,38 @@ _SCHEMA: dict[str, dict[str, tuple]] = {
     "supervisor": {"P_min": _F("nonneg"), "tau_f": _F("nonneg"), "dP_max": _F("pos"),
                    "demand": ("choice", _DEMAND_OPTIONS), "fc_limited": ("choice", _FC_LIMITED_OPTIONS)},
     "operating_point": {"P_fc": _F("pos"), "speed_rpm": _F("pos"), "torque": _F("pos")},
-    "dc_link": {"C_fc": _F("nonneg"), "R_esr_fc": _F("nonneg"),
+    "dc_link": {"C_fc": _F("pos"), "R_esr_fc": _F("nonneg"),
                 "C_bat_dual": _F("nonneg"), "C_bat_conventional": _F("nonneg")},
+    "switching_model": {
+        "interleave": ("bool",), "sampling": ("choice", _SAMPLING_OPTIONS), "delay": ("int", "delay"),
+        "dead_time": _F("nonneg"), "bandwidth_divisor": _F("bw"), "f_fc_update": _F("pos"),
+        "f_supervisor": _F("pos"), "fc_R_series_window": _F("window"), "fc_pwl_segments": ("int", "ge2"),
+        "pulse_inhibit": ("bool",),
+    },
     "cycles": {"highway": ("cycle",), "urban": ("cycle",)},
     "readings": {k: ("choice", v) for k, v in READING_OPTIONS.items()},
 }
+
+#: Upper bounds of physically meaningful values, with the reason (validation only: a
+#: finite but absurd value, e.g. a 1e300 kg car, would otherwise overflow deep inside
+#: the drive-cycle model with a message that names no key).  Generous: each is far
+#: outside any road vehicle or drive, so no study is restricted.
+_UPPER_BOUNDS: dict[str, tuple[float, str]] = {
+    "vehicle.M_car": (1e5, "100 t, heavier than any road vehicle"),
+    "vehicle.A_f": (100.0, "100 m^2, larger than any road vehicle's frontal area"),
+    "vehicle.C_d": (10.0, "drag coefficients of road vehicles are below ~1.5"),
+    "vehicle.C_r": (1.0, "a rolling-resistance coefficient above 1 exceeds dry friction"),
+    "vehicle.gear_ratio": (1e3, "a reduction above 1000:1 is no traction drive"),
+    "vehicle.r_tire": (10.0, "10 m tyre radius"),
+    "vehicle.rho_air": (100.0, "100 kg/m^3 (sea-level air is 1.2)"),
+    "vehicle.g": (100.0, "100 m/s^2 (Earth: 9.81)"),
+    "converters.f_sw_conventional": (1e6, "1 MHz: far above IGBT modules (Table 1: <= ~50 kHz); the "
+                                     "per-event loss model then exceeds any drive power"),
+    "converters.f_sw_dual": (1e6, "1 MHz: far above IGBT modules (Table 1: <= ~50 kHz)"),
+    "converters.f_sw_boost": (1e6, "1 MHz: far above IGBT modules (Table 1: <= ~50 kHz)"),
+}
+#: Fastest speed [m/s] of a drive cycle (360 km/h: above any road-vehicle schedule).
+_V_CYCLE_MAX = 100.0
 
 #: Dotted key → why the value was chosen and its expected effect on the results.
 #: Covers every value the paper does not give (the scenario file marks the same keys
@@ -137,10 +168,43 @@ ASSUMPTION_NOTES: dict[str, str] = {
                                  "more copper loss, ratio conventional/dual closer to 1.",
     "operating_point.torque": "280.9 N m: motor electrical input 50 kW at 1500 rpm (I_pk 295 A, 44.1 kW shaft).",
     "dc_link.C_fc": "1 mF film capacitor at the FC inverter (stack is not stiff); ~2-3 % ripple at 50 kW; "
-                    "simulation tier only.",
-    "dc_link.R_esr_fc": "1 mOhm ESR, typical film capacitor; negligible loss.",
-    "dc_link.C_bat_dual": "None (0): ideal battery clamps its DC link.",
-    "dc_link.C_bat_conventional": "None (0): ideal battery clamps its DC link.",
+                    "simulation tier only. Must be > 0: the stack sits behind a diode and cannot carry the "
+                    "inverter's pulsed current alone.",
+    "dc_link.R_esr_fc": "1 mOhm ESR, typical film capacitor (also used for the battery-side capacitors); "
+                        "negligible loss.",
+    "dc_link.C_bat_dual": "None (0): the ideal battery clamps its DC link. > 0 adds a capacitor at the battery "
+                          "inverter's terminals behind battery.R_int_dual (needs R_int_dual > 0).",
+    "dc_link.C_bat_conventional": "None (0), as dc_link.C_bat_dual; the capacitor sits on the 800 V link "
+                                  "(boost output, inverter input) behind battery.R_int_conventional.",
+    "switching_model.interleave": "Dual drive: battery-inverter carrier shifted half a period (paper silent; its "
+                                  "Fig. 5 shows a multilevel winding voltage). Sets the dual/conventional ripple "
+                                  "ratio of Fig. 5: 0.98 interleaved, 2.14 in phase (measured, fig5 at 0.04 s).",
+    "switching_model.sampling": "Regular asymmetric sampling (at carrier minimum and maximum), usual in DSP "
+                                "drives; 'regular_symmetric' samples once per period. Measured (fig5, 0.04 s): "
+                                "ripple ratio 0.983 either way, torque within 0.04 %.",
+    "switching_model.delay": "One sample of computation delay (a real DSP); 0 is ideal. Current-loop "
+                             "dynamics only; expected no effect on steady-state losses (not measured).",
+    "switching_model.dead_time": "0 s: the paper's loss equations have none. Measured (fig5, 0.04 s) with 2 us: "
+                                 "current ripple +81 % (conventional) / +45 % (dual), ripple ratio 0.98 -> 0.79, "
+                                 "dual FC power -1.6 % (49.3 kW).",
+    "switching_model.bandwidth_divisor": "Current-loop bandwidth 2 pi f_sw / 20 (FOC, dual control, boost): "
+                                         "a usual margin below the sampling rate. Measured (fig5, 0.04 s) with 10: "
+                                         "ripple ratio 0.9831 -> 0.9828, torques within 0.01 %.",
+    "switching_model.f_fc_update": "20 kHz update of the stack's Thevenin source (well above the FC current's "
+                                   "dynamics). Steady state on the curve whatever the rate (not measured).",
+    "switching_model.f_supervisor": "1 kHz supervisor sample rate (its filter has a 5 s time constant); "
+                                    "expected negligible (not measured).",
+    "switching_model.fc_R_series_window": "Series R of the stack's Thevenin source = steepest PWL slope within "
+                                          "+-30 % of the operating current (the sampled update is unstable where "
+                                          "the local slope exceeds ~2x R); steady state on the curve whatever "
+                                          "the choice. Drive-cycle switching runs use the steepest slope of the "
+                                          "whole curve.",
+    "switching_model.fc_pwl_segments": "8 geometric segments of the polarization curve for the simulator; "
+                                       "measured fit error 0.11 % max over the operating range, 0.03 % at 50 kW (4: 0.6 %; "
+                                       "16: fig5 unchanged to 0.02 %).",
+    "switching_model.pulse_inhibit": "Cycle switching runs (conventional): gates off at standstill with no "
+                                     "torque demand, as a drive's pulse block (analytic tier: no loss there). "
+                                     "Measured: UDDS efficiency unchanged to 1e-9, 2 % less wall time.",
     "readings.motor_current": "Eq. 14 prints I_s vs I_s,pk in eqs. 6-9: read as RMS (printed = physical); "
                               "'peak' doubles the copper loss.",
     "readings.m_cos_phi": "Eqs. 6-7 print one m cos(phi): the motor's (printed); 'per_inverter' = physical.",
@@ -331,20 +395,109 @@ class DCLinkParams:
     Parameters
     ----------
     C_fc : float
-        ASSUMPTION — FC-inverter DC-link capacitance [F] (1 mF).  Why: the stack is
+        ASSUMPTION — FC-inverter DC-link capacitance [F] (1 mF), > 0.  Why: the stack is
         not a stiff source; 1 mF keeps the switching ripple near 2–3 % of 275 V at the
-        50 kW point.  Effect: none on the analytic tier; sets DC ripple in simulation.
+        50 kW point.  It cannot be omitted: the stack sits behind a diode and would
+        have to carry the inverter's (boost's) pulsed current alone.  Effect: none on
+        the analytic tier; sets DC ripple in simulation.
     R_esr_fc : float
-        ASSUMPTION — its ESR [Ohm] (1 mOhm, typical film capacitor; negligible loss).
+        ASSUMPTION — its ESR [Ohm] (1 mOhm, typical film capacitor; negligible loss);
+        also the ESR of the battery-side capacitors.
     C_bat_dual, C_bat_conventional : float
-        ASSUMPTION — battery-side capacitors [F]; 0 = none, the ideal batteries
-        clamp their DC links.
+        ASSUMPTION — battery-side DC-link capacitors [F] at the battery inverter's
+        (boosted system: the 800 V link's) terminals, behind the pack's ``R_int``;
+        0 = none, the ideal batteries (``R_int = 0``) clamp their DC links, and a
+        capacitor > 0 then needs ``battery.R_int_* > 0`` (across an ideal source it
+        would carry no current).  Effect: none while ``R_int = 0``; with a real pack
+        it filters the battery current ripple.
     """
 
     C_fc: float
     R_esr_fc: float
     C_bat_dual: float
     C_bat_conventional: float
+
+
+@dataclass(frozen=True)
+class SwitchingModel:
+    """How the circuit-simulation tier models the converters and controls (the paper gives none of it).
+
+    Parameters
+    ----------
+    interleave : bool
+        ASSUMPTION — dual drive: the battery inverter's carrier is shifted by half a
+        period (True) against the FC inverter's, or in phase (False).  Why: the
+        paper is silent; interleaving is the usual choice and gives the multilevel
+        winding voltage of its Fig. 5.  Effect: sets the Fig. 5 current-ripple ratio
+        dual/conventional: 0.98 interleaved, 2.14 in phase (dual ripple 0.86 → 1.87 A
+        RMS; measured with :func:`~pwlsim.studies.run_fig5` at ``t_end = 0.04`` s, the
+        ``reproduce --quick`` setting) and the ripple part of the simulated dual losses.
+    sampling : {"regular_asymmetric", "regular_symmetric"}
+        ASSUMPTION — current sampling of the FOC and dual controls: at carrier minimum
+        and maximum (asymmetric, the usual DSP drive) or at the minimum only.
+        Effect: measured (Fig. 5 at 0.04 s) ripple ratio 0.983 either way, torques
+        within 0.04 %.
+    delay : int
+        ASSUMPTION — computation delay [samples], 1 (a real DSP) or 0.  Effect:
+        current-loop dynamics only; expected no effect on steady-state losses (not measured).
+    dead_time : float
+        ASSUMPTION — inverter dead time [s] (0: the paper's loss equations have
+        none), at most a quarter of the shortest carrier period.  Effect (measured,
+        Fig. 5 at 0.04 s, 2 µs): current ripple +81 % conventional / +45 % dual,
+        ripple ratio 0.98 → 0.79, dual FC power −1.6 % (the power trim's voltage
+        error).
+    bandwidth_divisor : float
+        ASSUMPTION — current-loop bandwidth ``α_c = 2π f_sw / bandwidth_divisor``
+        [rad/s] of the FOC, the dual control and the boost current control (20: a
+        usual margin below the sampling rate), >= 2.  Effect: transients; measured
+        (Fig. 5 at 0.04 s) with 10: ripple ratio 0.9831 → 0.9828, torques within 0.01 %.
+    f_fc_update : float
+        ASSUMPTION — update rate [Hz] of the stack's Thevenin source
+        (:class:`~pwlsim.control.FuelCellThevenin`; 20 kHz).  Effect: expected none at
+        steady state (the terminal voltage is on the curve; not measured).
+    f_supervisor : float
+        ASSUMPTION — sample rate [Hz] of the in-kernel supervisor (1 kHz, against its
+        5 s filter).  Effect: expected negligible (not measured).
+    fc_R_series_window : float
+        ASSUMPTION — the Thevenin source's series resistance is the steepest PWL
+        segment slope within ``±window`` of the operating current (0.3), in [0, 1).
+        Why: the sampled update is unstable where the local slope exceeds about twice
+        the series resistance (at light load the activation segment is ~7x steeper
+        than the next).  Effect: none at steady state.  Drive-cycle switching runs
+        use the steepest slope of the whole curve.
+    fc_pwl_segments : int
+        ASSUMPTION — segments of the polarization curve's piecewise-linear fit (8,
+        geometric breakpoints, :meth:`~pwlsim.sources.FuelCellParams.pwl`), >= 2.
+        Effect (measured): fit error of the FC voltage 0.11 % at most over the operating
+        range, 0.03 % at 50 kW (4 segments: 0.6 %); 16 segments change the Fig. 5 FC
+        powers by < 0.02 %.
+    pulse_inhibit : bool
+        ASSUMPTION — drive-cycle switching runs (conventional): gates off at
+        standstill with no torque demand, as a drive's pulse block.  Effect: the
+        analytic tier has no loss there either; without it the inverter switches the
+        ripple around zero current: eq. 19 efficiency unchanged to 1e-9 on the UDDS,
+        2 % more wall time (measured, ``benchmarks/README.md``).
+    """
+
+    interleave: bool
+    sampling: str
+    delay: int
+    dead_time: float
+    bandwidth_divisor: float
+    f_fc_update: float
+    f_supervisor: float
+    fc_R_series_window: float
+    fc_pwl_segments: int
+    pulse_inhibit: bool
+
+    def alpha_c(self, f_sw: float) -> float:
+        """Current-loop bandwidth [rad/s] for a converter switching at `f_sw` [Hz]."""
+        return 2 * math.pi * f_sw / self.bandwidth_divisor
+
+    def control_options(self, f_sw: float) -> dict:
+        """Keyword arguments of :class:`~pwlsim.control.FOC` / ``DualInverterControl``."""
+        return {"sampling": self.sampling, "delay": self.delay, "dead_time": self.dead_time,
+                "alpha_c": self.alpha_c(f_sw)}
 
 
 @dataclass(frozen=True)
@@ -437,6 +590,8 @@ class Scenario:
     supervisor : SupervisorSection
     operating_point : OperatingPoint
     dc_link : DCLinkParams
+    switching_model : SwitchingModel
+        Converter/control modelling of the simulation tier (all assumptions).
     cycles : CycleNames
     readings : Readings
         Defaults of the analytic tier (printed reading).
@@ -453,6 +608,7 @@ class Scenario:
     supervisor: SupervisorSection
     operating_point: OperatingPoint
     dc_link: DCLinkParams
+    switching_model: SwitchingModel
     cycles: CycleNames
     readings: Readings
     _raw: dict = field(repr=False, compare=False, default_factory=dict)
@@ -523,11 +679,17 @@ def _check_value(where, dotted, rule, val):
         if kind == "choice" and val not in rule[1]:
             raise _err(where, dotted, f"must be one of {list(rule[1])}, got {val!r}")
         return val
+    if kind == "bool":
+        if not isinstance(val, bool):
+            raise _err(where, dotted, f"expected true or false, got {val!r}")
+        return val
     if kind == "int":
         if isinstance(val, bool) or not isinstance(val, int):
             raise _err(where, dotted, f"expected an integer, got {val!r}")
-        if val < 1:
-            raise _err(where, dotted, f"must be >= 1, got {val!r}")
+        lo, hi = {"pos": (1, None), "ge2": (2, None), "delay": (0, 1)}[rule[1]]
+        if val < lo or (hi is not None and val > hi):
+            raise _err(where, dotted, f"must be >= {lo}, got {val!r}" if hi is None
+                       else f"must be in [{lo}, {hi}], got {val!r}")
         return val
     if isinstance(val, bool) or not isinstance(val, (int, float)):
         raise _err(where, dotted, f"expected a number, got {val!r}")
@@ -541,8 +703,16 @@ def _check_value(where, dotted, rule, val):
         raise _err(where, dotted, f"must be >= 0, got {val!r}")
     if cond == "frac" and not 0.0 < val < 1.0:
         raise _err(where, dotted, f"must be in (0, 1), got {val!r}")
+    if cond == "window" and not 0.0 <= val < 1.0:
+        raise _err(where, dotted, f"must be in [0, 1), got {val!r}")
+    if cond == "bw" and not val >= 2.0:
+        raise _err(where, dotted, f"must be >= 2 (the current-loop bandwidth 2 pi f_sw / divisor must stay "
+                                  f"below half the switching frequency), got {val!r}")
     if cond == "mmax" and not 0.0 < val <= 1.2:
         raise _err(where, dotted, f"must be in (0, 1.2], got {val!r}")
+    if dotted in _UPPER_BOUNDS and val > _UPPER_BOUNDS[dotted][0]:
+        hi, why = _UPPER_BOUNDS[dotted]
+        raise _err(where, dotted, f"must be <= {hi:g} ({why}), got {val!r}")
     return val
 
 
@@ -619,6 +789,10 @@ def _build(raw: dict, where: str, check_operating_point: bool = True) -> Scenari
             cycles[role] = _load_cycle_cached(name)
         except DriveCycleError as exc:
             raise _err(where, f"cycles.{role}", str(exc)) from None
+        v_max = float(max(cycles[role].v)) if len(cycles[role].v) else 0.0
+        if not v_max <= _V_CYCLE_MAX:
+            raise _err(where, f"cycles.{role}", f"{name}: speed {v_max:g} m/s above {_V_CYCLE_MAX:g} m/s "
+                                                "(360 km/h, faster than any road-vehicle schedule)")
     vehicle = wrap("vehicle", lambda: VehicleParams(**raw["vehicle"]))
     m = raw["motor"]
     motor = wrap("motor", lambda: PMSMParams(p=m["p"], R_s=m["R_s"], L_d=m["L_s"], L_q=m["L_s"], psi_m=m["psi_m"]))
@@ -640,10 +814,21 @@ def _build(raw: dict, where: str, check_operating_point: bool = True) -> Scenari
     if fc.V_oc >= b["V_conventional"]:
         raise _err(where, "battery.V_conventional",
                    f"{b['V_conventional']:g} V must exceed the FC open-circuit voltage {fc.V_oc:g} V (boost)")
+    dcl = DCLinkParams(**raw["dc_link"])
+    for which in ("dual", "conventional"):
+        if getattr(dcl, f"C_bat_{which}") > 0 and getattr(battery, which).R_int == 0:
+            raise _err(where, f"dc_link.C_bat_{which}",
+                       f"a capacitor across the ideal battery (battery.R_int_{which} = 0) carries no current; "
+                       f"set it to 0 or give battery.R_int_{which} > 0")
+    sm = SwitchingModel(**raw["switching_model"])
+    t_d_max = 0.25 / max(conv.f_sw_conventional, conv.f_sw_dual)
+    if sm.dead_time > t_d_max:
+        raise _err(where, "switching_model.dead_time",
+                   f"{sm.dead_time:g} s exceeds a quarter of the shortest inverter carrier period ({t_d_max:g} s)")
     sc = Scenario(
         name=raw["name"], description=raw["description"], devices=devices, vehicle=vehicle, motor=motor,
         converters=conv, battery=battery, fuel_cell=fc, supervisor=sup, operating_point=op,
-        dc_link=DCLinkParams(**raw["dc_link"]), cycles=CycleNames(**raw["cycles"]),
+        dc_link=dcl, switching_model=sm, cycles=CycleNames(**raw["cycles"]),
         readings=Readings(**raw["readings"]), _raw=raw, _devices=loaded, _cycles=cycles,
     )
     if check_operating_point:
@@ -709,6 +894,8 @@ def load_scenario(path: str | os.PathLike | None = None) -> Scenario:
         text = Path(p).read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{p}: cannot read scenario file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: scenario file is not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -62,7 +62,7 @@ from ..losses import CATEGORIES
 from ..machines import PMSM, steady_state_point
 from ..vehicle import acceleration, load_cycle, motor_speed_torque, road_load
 from ._cycle import eq19_efficiency
-from ._systems import _supervisor
+from ._systems import _battery, _supervisor
 
 __all__ = ["run_cycle_switching", "cycle_references", "dual_plan"]
 
@@ -93,8 +93,8 @@ def cycle_references(sc, cycle):
 
 
 def _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit):
-    cv, bat, fc = sc.converters, sc.battery.conventional, sc.fuel_cell
-    pwl = fc.pwl()
+    cv, bat, fc, sm = sc.converters, sc.battery.conventional, sc.fuel_cell, sc.switching_model
+    pwl = fc.pwl(sm.fc_pwl_segments)
     c = Circuit("conventional-cycle")
     # stack: Thevenin source updated at control rate behind an ideal diode; the series
     # resistance is the steepest PWL slope (the sampled update is stable on every
@@ -108,10 +108,7 @@ def _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit):
     c.add(Capacitor("Cfc", "fc", "0", C=sc.dc_link.C_fc, R_esr=sc.dc_link.R_esr_fc))
     c.add(Inductor("Lb", "fc", "sw", L=cv.L_boost, R=cv.R_boost))
     c.add(HalfBridge("boost", "p", "0", "sw"))
-    if bat.R_int > 0:
-        c.add(VoltageSource("Vbat", "pb", "0", value=bat.V_oc)).add(Resistor("Rbat", "pb", "p", R=bat.R_int))
-    else:
-        c.add(VoltageSource("Vbat", "p", "0", value=bat.V_oc))
+    _battery(c, sc, bat, sc.dc_link.C_bat_conventional, "p", "0", "pb")
     c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c"))
     M = PMSM("M", ("a", "b", "c"), sc.motor, float(rpm[0]), speed_signal="M.w_e")
     c.add(M)
@@ -121,12 +118,13 @@ def _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit):
         SpeedProfile(M, tuple(t), tuple(rpm), f_s=f_profile),
         SignalProfile("id_ref", tuple(t), tuple(i_d), f_s=f_profile),
         SignalProfile("iq_ref", tuple(t), tuple(i_q), f_s=f_profile),
-        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3),
+        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=sm.f_fc_update),
         FOC("inv", M, 0.0, 0.0, cv.f_sw_conventional, bat.V_oc, m_max=cv.m_max,
-            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", pulse_inhibit=pulse_inhibit),
+            i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", pulse_inhibit=pulse_inhibit,
+            **sm.control_options(cv.f_sw_conventional)),
         _supervisor(sc, "inv.P_e", p_min),
         BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc,
-                            p_ref_signal="sup.P_fc_ref"),
+                            p_ref_signal="sup.P_fc_ref", alpha_c=sm.alpha_c(cv.f_sw_boost)),
     ]
     i_fc0 = float(fc.I_for_power(p_min)) if p_min > 0 else 0.0
     start = {"V(Cfc)": float(pwl.V(i_fc0)), "I(Lb)": i_fc0}
@@ -148,8 +146,8 @@ def dual_plan(sc, cycle):
 
 
 def _build_dual(sc, cyc, t, rpm, f_profile):
-    cv, bat, fc = sc.converters, sc.battery.dual, sc.fuel_cell
-    pwl = fc.pwl()
+    cv, bat, fc, sm = sc.converters, sc.battery.dual, sc.fuel_cell, sc.switching_model
+    pwl = fc.pwl(sm.fc_pwl_segments)
     i_d, i_q, P_req = dual_plan(sc, cyc)
     c = Circuit("dual-inverter-cycle")
     R_s = float(np.max(pwl.R))  # as in _build
@@ -158,10 +156,7 @@ def _build_dual(sc, cyc, t, rpm, f_profile):
     c.add(Resistor("Rfc", "fc_e", "fc_r", R=R_s))
     c.add(Diode("Dfc", "fc_r", "pf"))
     c.add(Capacitor("Cfc", "pf", "0", C=sc.dc_link.C_fc, R_esr=sc.dc_link.R_esr_fc))
-    if bat.R_int > 0:
-        c.add(VoltageSource("Vbat", "pb0", "nb", value=bat.V_oc)).add(Resistor("Rbat", "pb0", "pb", R=bat.R_int))
-    else:
-        c.add(VoltageSource("Vbat", "pb", "nb", value=bat.V_oc))
+    _battery(c, sc, bat, sc.dc_link.C_bat_dual, "pb", "nb", "pb0")
     c.add(ThreePhaseInverter("invf", "pf", "0", "a1", "b1", "c1"))
     c.add(ThreePhaseInverter("invb", "pb", "nb", "a2", "b2", "c2"))
     M = PMSM("M", ("a1", "b1", "c1", "a2", "b2", "c2"), sc.motor, float(rpm[0]), speed_signal="M.w_e")
@@ -173,10 +168,11 @@ def _build_dual(sc, cyc, t, rpm, f_profile):
         SignalProfile("id_ref", tuple(t), tuple(i_d), f_s=f_profile),
         SignalProfile("iq_ref", tuple(t), tuple(i_q), f_s=f_profile),
         SignalProfile("pfc_ref", tuple(t), tuple(P_req), f_s=f_profile),
-        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3),
+        FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=sm.f_fc_update),
         DualInverterControl("invf", "invb", M, 0.0, 0.0, p0, cv.f_sw_dual, v_fc0, bat.V_oc,
                             u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)", i_fc_probe="I(Dfc)",
-                            interleave=True, m_max=cv.m_max, p_ref_signal="pfc_ref",
+                            interleave=sm.interleave, m_max=cv.m_max, p_ref_signal="pfc_ref",
+                            **sm.control_options(cv.f_sw_dual),
                             i_d_ref_signal="id_ref", i_q_ref_signal="iq_ref", k_fw=K_FW_DUAL, fw_margin=1.0),
     ]
     start = {"V(Cfc)": float(pwl.V(0.0))}  # no current at rest: the stack's open-circuit end of the curve
@@ -282,7 +278,7 @@ def _group_events(ev, cls, n_cls, t_bin, n_bins):
     return off, ia, va, kb
 
 
-def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=True,
+def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=None,
                         progress=False, system="conventional"):
     """One drivetrain over a drive cycle at switching level.
 
@@ -299,7 +295,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         Averaging bin of the loss and power series [s] (a multiple of ``dt``).
     f_profile : float
         Update rate of the speed and current-reference profiles [Hz].
-    pulse_inhibit : bool
+    pulse_inhibit : bool, optional
+        Default: the scenario's ``switching_model.pulse_inhibit`` (an assumption).
         Gates off while the vehicle stands still with zero torque demanded (a
         drive's pulse block; 19 % of the UDDS). The analytic tier has no loss
         there either (P_ac = 0); without it the inverter switches the current
@@ -313,6 +310,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         Efficiency by eq. (19) (the scenario's readings), energies [J] by
         converter and category, tracking errors, kernel statistics, wall time.
     """
+    pulse_inhibit = sc.switching_model.pulse_inhibit if pulse_inhibit is None else bool(pulse_inhibit)
     cyc, t, rpm, T, P_ac_cycle, i_d, i_q = cycle_references(sc, cycle)
     T_cyc = float(t[-1])
     t_end = T_cyc if t_end is None else float(t_end)
@@ -370,8 +368,9 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     R_s = sc.motor.R_s
     E_cu = R_s * sum(d(f"int_i2(M.L{x})") for x in "abc")
     E_Lb = sc.converters.R_boost * d("int_i2(Lb)")  # (zero without a boost)
-    E_esr = sc.dc_link.R_esr_fc * d("int_i2(Cfc.esr)")
-    E_stack_R = float(np.max(sc.fuel_cell.pwl().R)) * d("int_i2(Rfc)")
+    # FC DC link and (when dc_link.C_bat_* > 0) the battery-side capacitor, same ESR
+    E_esr = sc.dc_link.R_esr_fc * (d("int_i2(Cfc.esr)") + d("int_i2(Cbat.esr)"))
+    E_stack_R = float(np.max(sc.fuel_cell.pwl(sc.switching_model.fc_pwl_segments).R)) * d("int_i2(Rfc)")
     if system == "dual_inverter":  # the FC inverter's AC request of the plan (linear in time) over [0, t_end]
         tq = np.union1d(t[t < t_end], [t_end])
         pq = np.interp(tq, t, P_req)

@@ -85,8 +85,11 @@ def _run(system, t_end, dt, n_periods):
     }
 
 
-def run_fig5(out_dir, scenario=None, t_end=0.05, dt=1e-6, n_periods=2, interleave=True):
+def run_fig5(out_dir, scenario=None, t_end=0.05, dt=1e-6, n_periods=2, interleave=None):
     """Simulate both systems at the 50 kW point and write fig5.png, fig5.h5 and fig5.json.
+
+    `interleave` (dual drive: battery carrier shifted half a period) defaults to the
+    scenario's ``switching_model.interleave``.
 
     Returns the JSON dictionary.
     """
@@ -96,6 +99,7 @@ def run_fig5(out_dir, scenario=None, t_end=0.05, dt=1e-6, n_periods=2, interleav
     import matplotlib.pyplot as plt
 
     sc = scenario or load_scenario()
+    interleave = sc.switching_model.interleave if interleave is None else bool(interleave)
     os.makedirs(out_dir, exist_ok=True)
     systems = [build_conventional(sc), build_dual_inverter(sc, interleave=interleave)]
     out = {}

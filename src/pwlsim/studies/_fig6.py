@@ -273,7 +273,7 @@ def _measure_inverter(r, sl, w, prefix, vprobe, sign, dev, i_phase):
     }, rf, rf_V
 
 
-def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=True):
+def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=None):
     """Simulate both systems at the scenario's operating point and compare with eqs. 6–14.
 
     Parameters
@@ -288,8 +288,9 @@ def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave
         drive's FC-power trim settles with a ~20 ms time constant).
     n_periods : int
         Electrical periods in the window (a whole number of steps).
-    interleave : bool
-        Dual drive: battery carrier shifted by half a period.
+    interleave : bool, optional
+        Dual drive: battery carrier shifted by half a period; default the scenario's
+        ``switching_model.interleave``.
 
     Returns
     -------
@@ -298,6 +299,7 @@ def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave
         ``analytic_printed_W``, totals, ``measured`` (operating quantities), ``decomposition``.
     """
     sc = load_scenario() if scenario is None else scenario
+    interleave = sc.switching_model.interleave if interleave is None else bool(interleave)
     if isinstance(t_settle, dict) or t_settle is None:
         ts = {"conventional": 0.03, "dual_inverter": 0.10}
         ts.update(t_settle or {})
@@ -734,7 +736,7 @@ _READING = ("each inverter's own m and cos φ (positive-sequence fundamental of 
             "motor_current='rms', boost_ripple='exact') fed with measured quantities.")
 
 
-def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=True,
+def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=None,
              sweep_speeds_rpm=None, analytic_speeds_rpm=None, quick=False):
     """Fig. 6: simulate both systems at the 50 kW point, compare with eqs. 6–14, write the outputs.
 
@@ -751,8 +753,8 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
         Settling time [s] before the measurement window (see :func:`fig6_point`).
     n_periods : int
         Minimum number of electrical periods measured (raised to the first whole number of steps).
-    interleave : bool
-        Dual drive carrier arrangement.
+    interleave : bool, optional
+        Dual drive carrier arrangement; default the scenario's ``switching_model.interleave``.
     sweep_speeds_rpm : sequence of float, optional
         Speeds [rpm] of the simulated ratio sweep at the scenario's FC power (torque such that the
         motor input equals it); the scenario's own speed reuses the main point.  Empty: no sweep.
@@ -771,6 +773,7 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
         The JSON document.
     """
     sc = load_scenario() if scenario is None else scenario
+    interleave = sc.switching_model.interleave if interleave is None else bool(interleave)
     os.makedirs(out_dir, exist_ok=True)
     if quick and t_settle is None:
         t_settle = {"conventional": 0.02, "dual_inverter": 0.05}

@@ -472,7 +472,7 @@ def _measure(sc: Scenario, task: dict) -> dict:
     n, T = float(task["speed_rpm"]), float(task["torque"])
     p_ref = float(plan["p_fc_ref"])
     fc = sc.fuel_cell
-    pwl = fc.pwl()
+    pwl = fc.pwl(sc.switching_model.fc_pwl_segments)
     i_fc = float(fc.I_for_power(p_ref)) if p_ref > 0.0 else 0.0
     # The stack's Thevenin update (FuelCellThevenin) is a sampled loop, stable only where the
     # PWL slope of the operating segment is at most twice the fixed series resistance; the

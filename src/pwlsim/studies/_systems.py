@@ -15,7 +15,10 @@ assumptions of ``circuits/paper_scenario.toml``):
 
 The stack is a Thevenin source (updated at control rate from the PWL curve,
 :class:`~pwlsim.control.FuelCellThevenin`) behind an ideal diode: it never sinks
-current. The machine runs at the scenario's imposed speed.
+current. The machine runs at the scenario's imposed speed.  Control rates,
+sampling, dead time, loop bandwidths, carrier interleaving and the PWL fit come
+from the scenario's ``[switching_model]`` assumptions; a battery-side DC-link
+capacitor is added when ``dc_link.C_bat_*`` > 0.
 """
 
 from __future__ import annotations
@@ -45,23 +48,35 @@ class DriveSystem:
 
 def _fc_source(c, sc, node, p_fc):
     """Stack: E (bus 'fc.E') - R_series - ideal diode -> node. Returns the Thevenin block."""
-    fc = sc.fuel_cell
-    pwl = fc.pwl()
+    fc, sm = sc.fuel_cell, sc.switching_model
+    pwl = fc.pwl(sm.fc_pwl_segments)
     i_fc = float(fc.I_for_power(p_fc))
-    seg = int(pwl.segment(i_fc))
-    # Series resistance: the steepest segment slope within +-30 % of the operating
-    # current. The Thevenin source is updated at control rate from the measured
-    # current; with a series resistance below the local slope of the curve the
-    # sampled update can run away from the curve (seen at light load, where the
-    # activation segment is ~7x steeper than the next one). At steady state the
-    # terminal voltage is on the curve whatever the choice.
-    segs = {int(pwl.segment(i_fc * f)) for f in (0.7, 1.0, 1.3)}
+    # Series resistance (scenario switching_model.fc_R_series_window): the steepest
+    # segment slope within +-window of the operating current. The Thevenin source is
+    # updated at control rate from the measured current; with a series resistance
+    # below the local slope of the curve the sampled update can run away from the
+    # curve (seen at light load, where the activation segment is ~7x steeper than the
+    # next one). At steady state the terminal voltage is on the curve whatever the choice.
+    w = sm.fc_R_series_window
+    segs = {int(pwl.segment(i_fc * f)) for f in (1.0 - w, 1.0, 1.0 + w)}
     R_s = float(max(pwl.R[k] for k in segs))
     seg = max(segs, key=lambda k: pwl.R[k])
     c.add(VoltageSource("Efc", "fc_e", "0", waveform="signal", signal="fc.E", value=float(pwl.E[seg])))
     c.add(Resistor("Rfc", "fc_e", "fc_r", R=R_s))
     c.add(Diode("Dfc", "fc_r", node))
-    return FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=20e3), i_fc
+    return FuelCellThevenin("fc.E", "I(Dfc)", pwl, R_s, f_s=sm.f_fc_update), i_fc
+
+
+def _battery(c, sc, bat, C_bat, pos, neg, inner):
+    """Battery V_oc (+ R_int when > 0, inner node `inner`) between `pos` and `neg`, and
+    the battery-side DC-link capacitor `C_bat` (scenario dc_link.C_bat_*) when > 0 (the
+    scenario requires R_int > 0 then)."""
+    if bat.R_int > 0:
+        c.add(VoltageSource("Vbat", inner, neg, value=bat.V_oc)).add(Resistor("Rbat", inner, pos, R=bat.R_int))
+    else:
+        c.add(VoltageSource("Vbat", pos, neg, value=bat.V_oc))
+    if C_bat > 0:
+        c.add(Capacitor("Cbat", pos, neg, C=C_bat, R_esr=sc.dc_link.R_esr_fc))
 
 
 def _i_q_ref(sc):
@@ -72,7 +87,7 @@ def _i_q_ref(sc):
 def _supervisor(sc, demand, p_fc0):
     s = sc.supervisor
     params = SupervisorParams(P_rated=sc.fuel_cell.P_rated, P_min=s.P_min, tau_f=s.tau_f, dP_max=s.dP_max)
-    return SupervisorBlock(params, demand, "sup.P_fc_ref", f_s=1e3, p_fc0=p_fc0)
+    return SupervisorBlock(params, demand, "sup.P_fc_ref", f_s=sc.switching_model.f_supervisor, p_fc0=p_fc0)
 
 
 def build_conventional(sc, p_fc=None, supervisor=False):
@@ -92,40 +107,41 @@ def build_conventional(sc, p_fc=None, supervisor=False):
     c.add(Inductor("Lb", "fc", "sw", L=cv.L_boost, R=cv.R_boost))
     c.add(HalfBridge("boost", "p", "0", "sw"))
     bat = sc.battery.conventional
-    if bat.R_int > 0:
-        c.add(VoltageSource("Vbat", "pb", "0", value=bat.V_oc)).add(Resistor("Rbat", "pb", "p", R=bat.R_int))
-    else:
-        c.add(VoltageSource("Vbat", "p", "0", value=bat.V_oc))
+    _battery(c, sc, bat, sc.dc_link.C_bat_conventional, "p", "0", "pb")
     c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c"))
     M = PMSM("M", ("a", "b", "c"), sc.motor, sc.operating_point.speed_rpm)
     c.add(M)
-    foc = FOC("inv", M, 0.0, _i_q_ref(sc), cv.f_sw_conventional, bat.V_oc, m_max=cv.m_max)
+    sm = sc.switching_model
+    foc = FOC("inv", M, 0.0, _i_q_ref(sc), cv.f_sw_conventional, bat.V_oc, m_max=cv.m_max,
+              **sm.control_options(cv.f_sw_conventional))
+    a_b = sm.alpha_c(cv.f_sw_boost)
     if supervisor:
         boost = BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc,
-                                    p_ref_signal="sup.P_fc_ref")
+                                    p_ref_signal="sup.P_fc_ref", alpha_c=a_b)
         controls = [fc_blk, foc, _supervisor(sc, "inv.P_e", p_fc), boost]
     else:
-        boost = BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc, i_ref=i_fc)
+        boost = BoostCurrentControl("boost.lo", "Lb", "V(fc)", cv.f_sw_boost, cv.L_boost, bat.V_oc, i_ref=i_fc,
+                                    alpha_c=a_b)
         controls = [fc_blk, boost, foc]
     return DriveSystem("conventional", c, controls, M, cv.f_sw_conventional, "V(a,M.n)", p_fc, i_fc)
 
 
-def build_dual_inverter(sc, p_fc=None, interleave=True, supervisor=False):
+def build_dual_inverter(sc, p_fc=None, interleave=None, supervisor=False):
     """The open-winding dual-inverter drivetrain at the scenario's operating point.
 
     ``supervisor=True``: FC power reference from the in-kernel supervisor (see
-    :func:`build_conventional`).
+    :func:`build_conventional`).  ``interleave`` (battery carrier shifted half a
+    period) defaults to the scenario's ``switching_model.interleave``.
     """
+    sm = sc.switching_model
+    interleave = sm.interleave if interleave is None else bool(interleave)
     p_fc = sc.operating_point.P_fc if p_fc is None else p_fc
     cv = sc.converters
     c = Circuit("dual_inverter")
     fc_blk, i_fc = _fc_source(c, sc, "pf", p_fc)
     c.add(Capacitor("Cfc", "pf", "0", C=sc.dc_link.C_fc, R_esr=sc.dc_link.R_esr_fc))
     bat = sc.battery.dual
-    if bat.R_int > 0:
-        c.add(VoltageSource("Vbat", "pb0", "nb", value=bat.V_oc)).add(Resistor("Rbat", "pb0", "pb", R=bat.R_int))
-    else:
-        c.add(VoltageSource("Vbat", "pb", "nb", value=bat.V_oc))
+    _battery(c, sc, bat, sc.dc_link.C_bat_dual, "pb", "nb", "pb0")
     c.add(ThreePhaseInverter("invf", "pf", "0", "a1", "b1", "c1"))
     c.add(ThreePhaseInverter("invb", "pb", "nb", "a2", "b2", "c2"))
     M = PMSM("M", ("a1", "b1", "c1", "a2", "b2", "c2"), sc.motor, sc.operating_point.speed_rpm)
@@ -133,7 +149,7 @@ def build_dual_inverter(sc, p_fc=None, interleave=True, supervisor=False):
     v_fc_nom = float(sc.fuel_cell.V_fc(i_fc))
     ctl = DualInverterControl("invf", "invb", M, 0.0, _i_q_ref(sc), p_fc, cv.f_sw_dual, v_fc_nom, bat.V_oc,
                               u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)", i_fc_probe="I(Dfc)",
-                              interleave=interleave, m_max=cv.m_max,
+                              interleave=interleave, m_max=cv.m_max, **sm.control_options(cv.f_sw_dual),
                               p_ref_signal="sup.P_fc_ref" if supervisor else "")
     controls = [fc_blk, ctl] + ([_supervisor(sc, "dual.P_e", p_fc)] if supervisor else [])
     return DriveSystem("dual_inverter", c, controls, M, cv.f_sw_dual, "V(a1,a2)", p_fc, i_fc)

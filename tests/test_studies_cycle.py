@@ -413,3 +413,15 @@ def test_fig6_ratio_sweep(sc):
         ratio_sweep(sc, [0.0, 100.0])
     with pytest.raises(ScenarioError):
         analytic_point_losses(sc, "nonsense")
+
+
+def test_overflowing_cycle_names_the_keys_without_warnings(sc):
+    """A DriveCycle passed directly bypasses the scenario's bounds: eqs. 15-17 overflow and
+    run_cycle names the keys involved (no RuntimeWarning, no anonymous 'must be finite')."""
+    import warnings
+
+    cyc = DriveCycle("huge", np.array([0.0, 1.0, 2.0]), np.array([0.0, 1e200, 0.0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ScenarioError, match=r"run_cycle \(huge\): .*overflows.*cycles\.\*"):
+            run_cycle(sc, cyc)

@@ -381,6 +381,28 @@ def _run_dual(sc: Scenario, rd: Readings, P_ac, omega_m, T, dt):
     )
 
 
+def _check_road_load(cycle, a, rl, ms) -> None:
+    """Eqs. 15-17 must give finite powers and speeds; name the scenario keys otherwise.
+
+    Finite but extreme inputs (a 1e300 kg car, a 1e200 m/s cycle) overflow here; the
+    message names the keys of the term that overflowed instead of failing later in
+    the supervisor with an anonymous "must be finite"."""
+    terms = [
+        (a, "the cycle's acceleration dv/dt", "cycles.* (the speed schedule)"),
+        (rl.P_car, "P_car = M_car v a (eq. 16)", "vehicle.M_car or cycles.* (speeds)"),
+        (rl.P_loss_mech, "P_loss_mech (eq. 17)",
+         "vehicle.rho_air, vehicle.C_d, vehicle.A_f, vehicle.C_r, vehicle.M_car, vehicle.g or cycles.* (speeds)"),
+        (rl.P_ac, "P_ac (eq. 15)", "vehicle.M_car or cycles.* (speeds)"),
+        (ms.omega_m, "the motor speed gear_ratio v / r_tire", "vehicle.gear_ratio, vehicle.r_tire or cycles.*"),
+        (ms.T, "the motor torque P_ac / omega_m", "vehicle.* or cycles.*"),
+    ]
+    for arr, what, keys in terms:
+        arr = np.asarray(arr)
+        if not np.all(np.isfinite(arr)):
+            raise ScenarioError(f"run_cycle ({cycle.name}): {what} overflows (not finite); check {keys} "
+                                "for physically absurd values")
+
+
 def run_cycle(scenario: Scenario, cycle, readings: Readings | None = None) -> CycleResult:
     """Both drivetrains over a drive cycle (module docstring).
 
@@ -408,15 +430,28 @@ def run_cycle(scenario: Scenario, cycle, readings: Readings | None = None) -> Cy
         raise ScenarioError(f"run_cycle: cycle must be a name or DriveCycle, got {type(cycle).__name__}")
     t = np.asarray(cycle.t, dtype=float)
     v = np.asarray(cycle.v, dtype=float)
-    a = acceleration(cycle, rd.acceleration)
-    rl = road_load(scenario.vehicle, v, a)  # eqs. 15-17
-    ms = motor_speed_torque(scenario.vehicle, v, rl.P_ac)
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = acceleration(cycle, rd.acceleration)
+        rl = road_load(scenario.vehicle, v, a)  # eqs. 15-17
+        ms = motor_speed_torque(scenario.vehicle, v, rl.P_ac)
+    _check_road_load(cycle, a, rl, ms)
     dt = _supervisor_dt(t)
     P_ac = np.asarray(rl.P_ac, dtype=float)
-    systems = {
-        "dual_inverter": _run_dual(scenario, rd, P_ac, ms.omega_m, ms.T, dt),
-        "conventional": _run_conventional(scenario, rd, P_ac, ms.omega_m, ms.T, dt),
-    }
+    systems = {}
+    for name, fn in (("dual_inverter", _run_dual), ("conventional", _run_conventional)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                systems[name] = fn(scenario, rd, P_ac, ms.omega_m, ms.T, dt)
+            except ParameterError as exc:
+                raise ScenarioError(f"run_cycle ({cycle.name}, {name}): the drivetrain model failed on this "
+                                    f"scenario ({exc}); check converters.* (switching frequencies), motor.* "
+                                    f"and battery.* for physically absurd values") from None
+        bad = ~np.isfinite(systems[name].P_loss)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise ScenarioError(f"run_cycle ({cycle.name}, {name}): non-finite loss at t = {t[k]:g} s "
+                                f"(P_ac = {P_ac[k]:g} W, {ms.rpm[k]:g} rpm); check converters.*, motor.* "
+                                f"and battery.* for physically absurd values")
     return CycleResult(cycle=cycle, readings=rd, scenario_name=scenario.name, t=t, v=v, a=a,
                        weights=time_weights(t), P_car=rl.P_car, P_loss_mech=rl.P_loss_mech, P_ac=P_ac,
                        omega_m=ms.omega_m, rpm=ms.rpm, T=ms.T, systems=systems)

@@ -44,12 +44,12 @@ Every difference is decomposed with numbers taken from the same simulation:
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
+from .._atomic import atomic_path, savefig_atomic, write_json_atomic, write_text_atomic
 from .._errors import ParameterError
 from .._simulate import simulate
 from ..losses import boost_losses, extract_losses, inverter_losses
@@ -273,7 +273,7 @@ def _measure_inverter(r, sl, w, prefix, vprobe, sign, dev, i_phase):
     }, rf, rf_V
 
 
-def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=True):
+def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=None):
     """Simulate both systems at the scenario's operating point and compare with eqs. 6–14.
 
     Parameters
@@ -288,8 +288,9 @@ def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave
         drive's FC-power trim settles with a ~20 ms time constant).
     n_periods : int
         Electrical periods in the window (a whole number of steps).
-    interleave : bool
-        Dual drive: battery carrier shifted by half a period.
+    interleave : bool, optional
+        Dual drive: battery carrier shifted by half a period; default the scenario's
+        ``switching_model.interleave``.
 
     Returns
     -------
@@ -298,6 +299,7 @@ def fig6_point(scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave
         ``analytic_printed_W``, totals, ``measured`` (operating quantities), ``decomposition``.
     """
     sc = load_scenario() if scenario is None else scenario
+    interleave = sc.switching_model.interleave if interleave is None else bool(interleave)
     if isinstance(t_settle, dict) or t_settle is None:
         ts = {"conventional": 0.03, "dual_inverter": 0.10}
         ts.update(t_settle or {})
@@ -647,12 +649,12 @@ def _figure(path, out, sc):
                  f"power, "
                  f"{sc.operating_point.speed_rpm:.0f} rpm, {sc.operating_point.torque:.1f} N·m")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
 
 
 def _write_csv(path, out):
-    with open(path, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(["system", "component", "category", "analytic_consistent_W", "simulated_W",
                     "analytic_printed_W", "difference_pct"])
@@ -723,8 +725,7 @@ def _write_md(path, out):
               f"{', '.join(f'{x:.0f}' for x in ap['paper_ratio_speeds_rpm']) or 'no'} rpm; the dual drive reaches "
               f"P_fc = 50 kW with both inverters in the linear range only up to {ap['max_reachable_rpm']:.0f} rpm "
               f"(analytic). {sw['note']}", ""]
-    with open(path, "w") as f:
-        f.write("\n".join(L))
+    write_text_atomic(path, "\n".join(L))
 
 
 _READING = ("each inverter's own m and cos φ (positive-sequence fundamental of its pole voltages, reconstructed "
@@ -735,7 +736,7 @@ _READING = ("each inverter's own m and cos φ (positive-sequence fundamental of 
             "motor_current='rms', boost_ripple='exact') fed with measured quantities.")
 
 
-def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=True,
+def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, interleave=None,
              sweep_speeds_rpm=None, analytic_speeds_rpm=None, quick=False):
     """Fig. 6: simulate both systems at the 50 kW point, compare with eqs. 6–14, write the outputs.
 
@@ -752,8 +753,8 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
         Settling time [s] before the measurement window (see :func:`fig6_point`).
     n_periods : int
         Minimum number of electrical periods measured (raised to the first whole number of steps).
-    interleave : bool
-        Dual drive carrier arrangement.
+    interleave : bool, optional
+        Dual drive carrier arrangement; default the scenario's ``switching_model.interleave``.
     sweep_speeds_rpm : sequence of float, optional
         Speeds [rpm] of the simulated ratio sweep at the scenario's FC power (torque such that the
         motor input equals it); the scenario's own speed reuses the main point.  Empty: no sweep.
@@ -772,6 +773,7 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
         The JSON document.
     """
     sc = load_scenario() if scenario is None else scenario
+    interleave = sc.switching_model.interleave if interleave is None else bool(interleave)
     os.makedirs(out_dir, exist_ok=True)
     if quick and t_settle is None:
         t_settle = {"conventional": 0.02, "dual_inverter": 0.05}
@@ -844,8 +846,5 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
     _figure(os.path.join(out_dir, "fig6.png"), out, sc)
     _write_csv(os.path.join(out_dir, "fig6.csv"), out)
     _write_md(os.path.join(out_dir, "fig6.md"), out)
-    tmp = os.path.join(out_dir, f"fig6.json.tmp-{os.getpid()}")
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(tmp, os.path.join(out_dir, "fig6.json"))
+    write_json_atomic(os.path.join(out_dir, "fig6.json"), out, indent=2)
     return out

@@ -121,6 +121,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_json_atomic, write_text_atomic
 from .._errors import ParameterError
 from ..scenario import Scenario, load_scenario, scenario_from_dict
 
@@ -471,7 +472,7 @@ def _measure(sc: Scenario, task: dict) -> dict:
     n, T = float(task["speed_rpm"]), float(task["torque"])
     p_ref = float(plan["p_fc_ref"])
     fc = sc.fuel_cell
-    pwl = fc.pwl()
+    pwl = fc.pwl(sc.switching_model.fc_pwl_segments)
     i_fc = float(fc.I_for_power(p_ref)) if p_ref > 0.0 else 0.0
     # The stack's Thevenin update (FuelCellThevenin) is a sampled loop, stable only where the
     # PWL slope of the operating segment is at most twice the fixed series resistance; the
@@ -1106,8 +1107,8 @@ def run_table4_loss_map(out_dir, scenario: Scenario | None = None, *, loss_map: 
     if sc.supervisor.fc_limited != "curtail":
         doc["rules"]["policy_note"] = (f"the scenario's fc_limited = {sc.supervisor.fc_limited!r}: the analytic "
                                        "operating points include d-axis injection, the simulated map does not")
-    (out / "table4.json").write_text(json.dumps(doc, indent=2, default=_json_default))
-    (out / "table4.md").write_text(_markdown(doc, sc, systems))
+    write_json_atomic(out / "table4.json", doc, indent=2, default=_json_default)
+    write_text_atomic(out / "table4.md", _markdown(doc, sc, systems))
     return doc
 
 

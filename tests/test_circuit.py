@@ -84,8 +84,9 @@ def test_duplicate_name_after_expansion():
         c.compile()
 
 
-@pytest.mark.parametrize("bad", ["", "a b", 3, None])
+@pytest.mark.parametrize("bad", ["", "a b", 3, None, "R(1)", "a,b"])
 def test_bad_component_and_node_names(bad):
+    # (parentheses and commas broke probe parsing)
     with pytest.raises(CircuitError, match="name"):
         Resistor(bad, "a", "b", R=1.0)
     with pytest.raises(CircuitError, match="R9"):
@@ -346,3 +347,12 @@ def test_numpy_scalars_are_converted():
     a = simulate(_rc(), t_end=np.float64(1e-3), dt=np.float32(1e-5), decimation=np.int32(2), controls=None)
     b = simulate(_rc(), t_end=1e-3, dt=float(np.float32(1e-5)), decimation=2)
     assert np.array_equal(a.signals, b.signals)
+
+
+def test_a_node_named_like_an_internal_node_is_refused():
+    # it merged with the capacitor's internal ESR node without a word
+    c = Circuit("esr").add(VoltageSource("V1", "a", "0", value=1.0)).add(Resistor("R1", "a", "b", R=1.0))
+    c.add(Capacitor("C1", "b", "0", C=1e-6, R_esr=0.1)).add(Resistor("R2", "C1:esr", "0", R=1.0))
+    c.add(Resistor("R3", "b", "C1:esr", R=1.0))
+    with pytest.raises(CircuitError, match="node 'C1:esr' of 'R2' is an internal node of component 'C1'"):
+        c.compile()

@@ -572,3 +572,8 @@ def test_queue_overflow_names_the_block():
     ist[K.I_ERR_DEV] = 1
     with pytest.raises(SimulationError, match=r"control block 1 \(GateSchedule\) pushed more edges"):
         _raise_kernel_error(K.ST_ERR_QUEUE, _SS(), None, fst, ist, None, [PWM("g", 1e3, 0.5), GateSchedule(())])
+
+
+def test_two_blocks_on_one_gate_are_refused():
+    with pytest.raises(ParameterError, match="gate 'g' is driven by two control blocks: PWM and PWM"):
+        simulate(buck(), t_end=1e-4, dt=1e-6, controls=[PWM("g", 20e3, 0.3), PWM("g", 20e3, 0.6)])

@@ -468,6 +468,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     nb = len(controls)
     bus_names = list(net.signals)
     blk = [_compile_block(c, net, bus_names, probes) for c in controls]
+    driver = {}
+    for c in controls:
+        for g in c.gates():
+            if g in driver and driver[g] is not c:
+                raise ParameterError(f"gate {g!r} is driven by two control blocks: {type(driver[g]).__name__} and "
+                                     f"{type(c).__name__} (their edges would interleave)")
+            driver[g] = c
     # every bus signal a block reads must be written by a source's signal, another
     # block or a block's initial value (a misspelt name would otherwise read 0)
     written = set(net.signals)

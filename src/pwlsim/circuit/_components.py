@@ -37,14 +37,20 @@ __all__ = [
 PRIMITIVE_KINDS = ("R", "L", "C", "V", "I", "SW", "T", "D")
 
 
+#: characters a name may not contain: the probe syntax ``V(a,b)``, ``I(R1)`` (a node
+#: named like a component's internal node, ``C1:esr``, is refused by the netlist)
+_RESERVED = "(),"
+
+
 def _check_name(name):
-    if not isinstance(name, str) or not name or any(c.isspace() for c in name):
-        raise CircuitError(f"component name {name!r} must be a non-empty string without spaces")
+    if not isinstance(name, str) or not name or any(c.isspace() or c in _RESERVED for c in name):
+        raise CircuitError(f"component name {name!r} must be a non-empty string without spaces or any of {_RESERVED!r}")
 
 
 def _check_node(comp, node):
-    if not isinstance(node, str) or not node or any(c.isspace() for c in node):
-        raise CircuitError(f"{comp}: node name {node!r} must be a non-empty string without spaces")
+    if not isinstance(node, str) or not node or any(c.isspace() or c in _RESERVED for c in node):
+        raise CircuitError(f"{comp}: node name {node!r} must be a non-empty string without spaces or any of "
+                           f"{_RESERVED!r}")
 
 
 def _number(comp, pname, value):

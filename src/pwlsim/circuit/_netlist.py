@@ -179,6 +179,19 @@ class Netlist:
             if comp.name in names:
                 raise CircuitError(f"duplicate component name {comp.name!r}")
             names.add(comp.name)
+        # a component's internal nodes (a capacitor's "C1:esr", a machine's "M:a") are its
+        # own: another component on a node of that name would be joined to it silently
+        outer = {}
+        for comp in circuit.components:
+            for n in comp.nodes():
+                outer.setdefault(n, comp.name)
+        for comp in circuit.components:
+            own = set(comp.nodes())
+            for p in comp.primitives():
+                for n in (p.n1, p.n2):
+                    if n not in own and n in outer:
+                        raise CircuitError(f"node {n!r} of {outer[n]!r} is an internal node of component "
+                                           f"{comp.name!r}: rename it")
         prim_names = set()
         for comp in circuit.components:
             for p in comp.primitives():

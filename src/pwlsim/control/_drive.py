@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from ..kernel._blocks import BLK_BOOST, BLK_DUAL, BLK_FC, BLK_FOC, BLK_PROFILE, BLK_SPEED, BLK_SUPERVISOR
-from ._pwm import _ZERO_SEQ, ControlBlock, _gate, _num
+from ._pwm import _ZERO_SEQ, ControlBlock, _gate, _inverter_gates, _num
 
 __all__ = ["FOC", "BoostCurrentControl", "DualInverterControl", "FuelCellThevenin", "SupervisorBlock", "SpeedProfile",
            "MechanicalLoad", "SignalProfile"]
@@ -175,6 +175,9 @@ class FOC(ControlBlock):
     def bus_writes(self):
         return tuple(f"{self.inverter}.{q}" for q in ("i_d", "i_q", "v_d", "v_q", "P_e"))
 
+    def gates(self):
+        return _inverter_gates(self.inverter)
+
     def compile(self, netlist, bus=None, probes=None):
         rows = [_row(probes, p) for p in self._phase_probes()]
         u_row = _row(probes, self.u_dc_probe) if self.u_dc_probe else -1
@@ -251,6 +254,9 @@ class BoostCurrentControl(ControlBlock):
 
     def bus_writes(self):
         return (f"{self.gate}.duty", f"{self.gate}.i_ref")
+
+    def gates(self):
+        return (self.gate,)
 
     def compile(self, netlist, bus=None, probes=None):
         alpha = self.alpha_c or 2 * math.pi * self.f_sw / 20
@@ -364,6 +370,9 @@ class DualInverterControl(ControlBlock):
 
     def bus_writes(self):
         return tuple(f"dual.{q}" for q in ("i_d", "i_q", "P_fc", "m_fc", "m_bat", "P_e"))
+
+    def gates(self):
+        return _inverter_gates(self.inv_fc) + _inverter_gates(self.inv_bat)
 
     def compile(self, netlist, bus=None, probes=None):
         rows = [_row(probes, p) for p in self._phase_probes()]

@@ -38,6 +38,14 @@ class ControlBlock:
         init = getattr(self, "initial_bus", None)
         return tuple(init()) if init is not None else ()
 
+    def gates(self):
+        """Gate signals this block drives; two blocks may not drive one gate."""
+        return ()
+
+
+def _inverter_gates(inv):
+    return tuple(f"{inv}.{ph}.{s}" for ph in "abc" for s in ("hi", "lo"))
+
 
 def _gate(netlist, owner, name):
     if name not in netlist.gates:
@@ -94,6 +102,9 @@ class PWM(ControlBlock):
             if 0.0 < self.duty < 1.0:
                 raise ParameterError("PWM: dead_time must be shorter than both the on and off intervals")
 
+    def gates(self):
+        return (self.gate, self.gate_comp) if self.gate_comp else (self.gate,)
+
     def compile(self, netlist):
         g = _gate(netlist, "PWM", self.gate)
         gc = _gate(netlist, "PWM", self.gate_comp) if self.gate_comp else -1
@@ -129,6 +140,9 @@ class GateSchedule(ControlBlock):
             ed.append((t, str(e[1]), int(e[2])))
         ed.sort(key=lambda e: e[0])
         object.__setattr__(self, "edges", tuple(ed))
+
+    def gates(self):
+        return tuple(dict.fromkeys(g for _, g, _ in self.edges))
 
     def compile(self, netlist):
         par = [float(len(self.edges))]
@@ -197,6 +211,9 @@ class SPWM3(ControlBlock):
         _num("SPWM3", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
         if self.sampling not in _SAMPLING:
             raise ParameterError(f"SPWM3: sampling must be one of {list(_SAMPLING)}, got {self.sampling!r}")
+
+    def gates(self):
+        return _inverter_gates(self.inverter)
 
     def compile(self, netlist):
         gates = [_gate(netlist, f"SPWM3({self.inverter})", f"{self.inverter}.{ph}.{s}") for ph in "abc" for s in ("hi", "lo")]

@@ -356,3 +356,20 @@ def test_a_node_named_like_an_internal_node_is_refused():
     c.add(Resistor("R3", "b", "C1:esr", R=1.0))
     with pytest.raises(CircuitError, match="node 'C1:esr' of 'R2' is an internal node of component 'C1'"):
         c.compile()
+
+
+def test_compile_is_remembered_until_the_circuit_changes():
+    c = _rc()
+    a = c.compile()
+    assert c.compile() is a
+    c.probe("V(out)")
+    b = c.compile()
+    assert b is not a and "V(out)" in b.probes
+    c.components.append(Resistor("R9", "out", "0", R=5.0))  # the list itself, not add()
+    d = c.compile()
+    assert d is not b and "R9" in {p.name for p in d.prims}
+    c.components[-1] = Resistor("R9", "out", "0", R=7.0)  # an equal-named replacement
+    e = c.compile()
+    assert e is not d and next(p.value for p in e.prims if p.name == "R9") == 7.0
+    c.name = "renamed"
+    assert c.compile().name == "renamed"

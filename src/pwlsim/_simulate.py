@@ -535,8 +535,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             n_rows = min(nbuf, n_rows)
     rec = np.empty((n_rows, nsig + len(ch)))
     nev = max(nbuf, 2 * nd + 16)  # the kernel needs room for one instant's events (nd)
-    ev = np.zeros((nev, K.N_EVCOL))
-    ev_mask = np.zeros(nev, np.int64)
+    # (the kernel only writes these, and Python reads only the rows it wrote: no zeroing,
+    # which for a 3.7 MB buffer cost ~0.4 ms of every run, 2 % of a 20 ms R1)
+    ev = np.empty((nev, K.N_EVCOL))
+    ev_mask = np.empty(nev, np.int64)
 
     # ---- state
     try:
@@ -571,7 +573,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         "decimation": st.decimation,
         "states": net.state_names(),
         "controls": [repr(c) for c in controls],
-        "components": [repr(c) for c in net.components],
+        "components": _component_reprs(net),
     }
     writer = ResultWriter(out, sig_names, int_names, ss.dev_names, meta) if out is not None else None
     chunks_rec, chunks_ev, chunks_evm = [], [], []
@@ -705,6 +707,15 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         state_names=net.state_names(),
         path=None if out is None else str(out),
     )
+
+
+def _component_reprs(net):
+    """repr() of the netlist's components, once per netlist (Circuit.compile remembers
+    its netlist: repeated runs of one circuit spared ~0.2 ms each)."""
+    r = net.__dict__.get("_component_reprs")
+    if r is None:
+        r = net._component_reprs = [repr(c) for c in net.components]
+    return list(r)
 
 
 def _compile_block(c, net, bus_names, probes):

@@ -106,8 +106,24 @@ class Circuit:
         ------
         CircuitError
             With a message naming the component, node or probe at fault.
+
+        Notes
+        -----
+        The netlist is remembered until the circuit changes (its name, ground, the
+        components in its list -- frozen, so compared by identity -- or its probes),
+        so that repeated simulations of one circuit compile it once (~1 ms of an R1
+        run of 17 ms at dt = 50 us).
         """
-        return Netlist.from_circuit(self)
+        key = (self.name, self.ground, tuple(self.components), tuple(self.probes))
+        memo = self.__dict__.get("_compiled")
+        if memo is not None:
+            k = memo[0]
+            if (k[0] == key[0] and k[1] == key[1] and k[3] == key[3] and len(k[2]) == len(key[2])
+                    and all(a is b for a, b in zip(k[2], key[2]))):
+                return memo[1]
+        net = Netlist.from_circuit(self)
+        self._compiled = (key, net)
+        return net
 
 
 def parse_probe(text):
@@ -185,16 +201,17 @@ class Netlist:
         for comp in circuit.components:
             for n in comp.nodes():
                 outer.setdefault(n, comp.name)
-        for comp in circuit.components:
+        expanded = [(comp, comp.primitives()) for comp in circuit.components]
+        for comp, cprims in expanded:
             own = set(comp.nodes())
-            for p in comp.primitives():
+            for p in cprims:
                 for n in (p.n1, p.n2):
                     if n not in own and n in outer:
                         raise CircuitError(f"node {n!r} of {outer[n]!r} is an internal node of component "
                                            f"{comp.name!r}: rename it")
         prim_names = set()
-        for comp in circuit.components:
-            for p in comp.primitives():
+        for comp, cprims in expanded:
+            for p in cprims:
                 if p.name in prim_names or (p.name in names and p.parent != p.name):
                     raise CircuitError(f"duplicate element name {p.name!r} (from component {comp.name!r})")
                 prim_names.add(p.name)

@@ -1,0 +1,88 @@
+"""Instruction counts of one R1 ``simulate()``: a measure the host's speed drift cannot move.
+
+    python benchmarks/instructions.py [--t-end 0.02] [--dt 5e-5] [--integrals] [--json OUT.json]
+
+Runs R1 under ``valgrind --tool=callgrind`` with collection switched on only around one
+``simulate()`` (after a warm-up run in the same process, so the numba cache load and the
+configuration builds are outside it), through valgrind's client requests in a tiny C
+helper compiled here with ``cc``. Prints JSON: the instructions of the kernel
+(``Dispatcher_call``, inclusive: the numba code and the libm it calls) and of the whole
+measured region (which includes the benchmark's circuit build in ``_worker._simulate``).
+Needs valgrind (with its headers) and a C compiler; takes ~7 min for the default 0.02 s.
+Set ``PYTHONPATH`` to measure another checkout's ``src``.
+"""
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+_C = r"""
+#include <valgrind/callgrind.h>
+void cg_start(void) { CALLGRIND_ZERO_STATS; CALLGRIND_START_INSTRUMENTATION; }
+void cg_stop(void) { CALLGRIND_STOP_INSTRUMENTATION; CALLGRIND_DUMP_STATS_AT("measured"); }
+"""
+
+_RUN = r"""
+import ctypes, sys
+sys.path.insert(0, {here!r})
+lib = ctypes.CDLL({lib!r})
+import _worker as W
+T, dt, integ = {t_end!r}, {dt!r}, {integ!r}
+W._simulate("R1", 0.002, dt, integrals=integ)  # warm-up: the cached kernel and the configurations
+lib.cg_start()
+W._simulate("R1", T, dt, integrals=integ)
+lib.cg_stop()
+"""
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--t-end", type=float, default=0.02)
+    ap.add_argument("--dt", type=float, default=5e-5)
+    ap.add_argument("--integrals", action="store_true", help="with the conduction integrals (default off)")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    for tool in ("valgrind", "callgrind_annotate", "cc"):
+        if shutil.which(tool) is None:
+            sys.exit(f"instructions.py: {tool} is not installed")
+    with tempfile.TemporaryDirectory() as d:
+        lib = os.path.join(d, "libcgctl.so")
+        src = os.path.join(d, "cgctl.c")
+        with open(src, "w") as f:
+            f.write(_C)
+        subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-o", lib, src], check=True)
+        script = os.path.join(d, "run.py")
+        with open(script, "w") as f:
+            f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals))
+        out = os.path.join(d, "cg.out")
+        env = dict(os.environ, PWLSIM_CACHE_DIR="off")
+        # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
+        subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
+                        os.path.realpath(sys.executable), script], check=True, env=env,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        dumps = sorted(p for p in os.listdir(d) if p.startswith("cg.out."))
+        if not dumps:
+            sys.exit("instructions.py: callgrind wrote no measured dump")
+        ann = subprocess.run(["callgrind_annotate", "--inclusive=yes", os.path.join(d, dumps[0])], check=True,
+                             capture_output=True, text=True).stdout
+    total = int(re.search(r"^\s*([\d,]+) \(100\.0%\)\s+PROGRAM TOTALS", ann, re.M).group(1).replace(",", ""))
+    m = re.search(r"^\s*([\d,]+) \([\d. ]+%\)\s+\S*_dispatcher\.cpp:Dispatcher_call", ann, re.M)
+    kernel = int(m.group(1).replace(",", "")) if m else None
+    row = {"case": "R1", "tool": "pwlsim (callgrind)", "t_end": a.t_end, "dt": a.dt, "integrals": a.integrals,
+           "kernel_instructions": kernel, "measured_region_instructions": total}
+    text = json.dumps(row, indent=1)
+    print(text)
+    if a.json:
+        with open(a.json, "w") as f:
+            f.write(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -103,3 +103,23 @@ def test_a_signal_mid_run_stops_it_and_writes_nothing(tmp_path, sig, code, word)
     assert proc.returncode == code, err
     assert err == f"pwlsim: {word}"
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX resource limits")
+def test_a_full_disk_mid_run_is_one_line_and_leaves_nothing(tmp_path):
+    """A result file that cannot grow (here a 100 kB file-size limit) gave dozens of
+    lines of h5py tracebacks and a crash at interpreter exit (exit 139)."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+
+    out = tmp_path / "r.h5"
+    p = subprocess.run([sys.executable, "-m", "pwlsim.cli", "simulate", BUCK, "--t-end", "5e-3", "--dt", "1e-6",
+                        "--no-progress", "--out", str(out)], capture_output=True, text=True, preexec_fn=limit,
+                       timeout=300, env={**os.environ, "PWLSIM_CACHE_DIR": "off"})
+    assert p.returncode == 2, p.stderr[-2000:]
+    err = p.stderr.strip()
+    assert len(err.splitlines()) == 1 and err.startswith(f"pwlsim: error: cannot write '{out}'"), err[-2000:]
+    assert "File too large" in err
+    assert os.listdir(tmp_path) == []

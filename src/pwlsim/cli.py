@@ -360,6 +360,12 @@ def main(argv=None):
     except PwlsimError as exc:
         msg = " ".join(str(exc).split())
         sys.stderr.write(f"pwlsim: error: {msg}\n")
+        if getattr(exc, "hdf5_broken", False):
+            # (a failed HDF5 write: the temporary file is gone, but h5py would crash in
+            # the interpreter's teardown)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(2)
         return 2
     except OSError as exc:  # a file the command writes or reads (disk full, permissions, ...)
         where = f": {exc.filename!r}" if getattr(exc, "filename", None) else ""

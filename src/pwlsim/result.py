@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -151,28 +152,88 @@ class ResultWriter:
         f.create_dataset("event_config", shape=(0,), maxshape=(None,), dtype="i8", chunks=(8192,), **kw)
         f.attrs["devices"] = json.dumps(list(device_names))
 
-    def _append(self, ds, arr):
+    @staticmethod
+    def _append(ds, arr):
         n = ds.shape[0]
+        ds.resize(n + arr.shape[0], axis=0)
+        ds[n:] = arr
+
+    def _guarded(self, fn):
+        """Run an HDF5 write; a failure (e.g. the disk is full) becomes a ResultFileError.
+
+        After a failed write HDF5 cannot release the file's objects, and h5py prints a
+        traceback for each (dozens of lines on stderr, straight from C) and crashed at
+        interpreter exit. So stderr's descriptor points at a temporary file during the
+        write: anything HDF5 prints there is taken as a failed write (h5py prints
+        nothing otherwise). After a failure stderr stays muted until :meth:`abort`, and
+        the error is marked so that the CLI ends the process without the interpreter's
+        teardown.
+        """
+        import sys
+        import tempfile
+
         try:
-            ds.resize(n + arr.shape[0], axis=0)
-            ds[n:] = arr
-        except (OSError, RuntimeError, ValueError) as exc:  # e.g. the disk is full
-            raise ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:200]}") from None
+            sys.stderr.flush()
+            held = tempfile.TemporaryFile()
+            saved = os.dup(2)
+            os.dup2(held.fileno(), 2)
+        except OSError:  # (no descriptor to spare: write unguarded)
+            held = saved = None
+        try:
+            fn()
+            if held is not None and os.fstat(held.fileno()).st_size > 0:
+                # HDF5 reported errors without raising (e.g. a chunk it could not write)
+                held.seek(0)
+                text = held.read().decode(errors="replace")
+                m = re.search(r"error message = '([^']*)'", text)
+                raise RuntimeError(f"file write failed: {m.group(1)}" if m else "HDF5 reported an error")
+        except (OSError, RuntimeError, ValueError) as exc:
+            if saved is not None:
+                self._saved_fd = saved  # stderr muted until abort()
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, 2)
+                os.close(null)
+                held.close()
+            err = ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:160]}")
+            err.hdf5_broken = True
+            raise err from None
+        if saved is not None:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.close()
+
+    def _unmute(self):
+        fd = getattr(self, "_saved_fd", None)
+        if fd is not None:
+            os.dup2(fd, 2)
+            os.close(fd)
+            self._saved_fd = None
 
     def append_samples(self, t, signals, integrals):
         if len(t):
-            self._append(self.f["t"], np.asarray(t))
-            self._append(self.f["signals"], np.asarray(signals))
-            self._append(self.f["integrals"], np.asarray(integrals))
+            f = self.f
+
+            def write():  # (the datasets are opened and released inside the guard)
+                self._append(f["t"], np.asarray(t))
+                self._append(f["signals"], np.asarray(signals))
+                self._append(f["integrals"], np.asarray(integrals))
+
+            self._guarded(write)
 
     def append_events(self, events, config):
         if len(events):
-            self._append(self.f["events"], np.asarray(events))
-            self._append(self.f["event_config"], np.asarray(config))
+            f = self.f
+
+            def write():
+                self._append(f["events"], np.asarray(events))
+                self._append(f["event_config"], np.asarray(config))
+
+            self._guarded(write)
 
     def finish(self, stats, energy, final_state=None, state_names=()):
         f = self.f
-        try:
+
+        def write():
             f.attrs["stats"] = json.dumps(stats, default=_json_default)
             f.attrs["energy"] = json.dumps(energy, default=_json_default)
             if final_state is not None:
@@ -180,14 +241,21 @@ class ResultWriter:
                 f["final_state"].attrs["names"] = json.dumps(list(state_names))
             f.close()
             os.replace(self.tmp, self.path)
-        except (OSError, RuntimeError, ValueError) as exc:
-            raise ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:200]}") from None
+
+        self._guarded(write)
 
     def abort(self):
+        import gc
+
         try:
-            self.f.close()
-        except Exception:  # pragma: no cover
-            pass
+            try:
+                self.f.close()
+            except Exception:  # pragma: no cover
+                pass
+            self.f = None
+            gc.collect()  # (the broken file's objects report their errors now, muted)
+        finally:
+            self._unmute()
         if os.path.exists(self.tmp):
             os.remove(self.tmp)
 

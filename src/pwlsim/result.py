@@ -164,27 +164,37 @@ class ResultWriter:
         After a failed write HDF5 cannot release the file's objects, and h5py prints a
         traceback for each (dozens of lines on stderr, straight from C) and crashed at
         interpreter exit. So stderr's descriptor points at a temporary file during the
-        write: anything HDF5 prints there is taken as a failed write (h5py prints
-        nothing otherwise). After a failure stderr stays muted until :meth:`abort`, and
+        write (main thread only): HDF5's or h5py's reports there are taken as a failed
+        write (they print nothing otherwise), anything else is shown after it. After a
+        failure stderr stays muted until :meth:`abort`, and
         the error is marked so that the CLI ends the process without the interpreter's
         teardown.
         """
         import sys
         import tempfile
+        import threading
 
-        try:
-            sys.stderr.flush()
-            held = tempfile.TemporaryFile()
-            saved = os.dup(2)
-            os.dup2(held.fileno(), 2)
-        except OSError:  # (no descriptor to spare: write unguarded)
-            held = saved = None
+        held = saved = None
+        # (the descriptor is the process's: redirected only from the main thread, and
+        # never while a failure has it muted)
+        if threading.current_thread() is threading.main_thread() and getattr(self, "_saved_fd", None) is None:
+            try:
+                sys.stderr.flush()
+                held = tempfile.TemporaryFile()
+                saved = os.dup(2)
+                os.dup2(held.fileno(), 2)
+            except (OSError, ValueError):  # (no descriptor to spare, or no stderr: write unguarded)
+                if held is not None:
+                    held.close()
+                held = saved = None
         try:
             fn()
+            text = ""
             if held is not None and os.fstat(held.fileno()).st_size > 0:
-                # HDF5 reported errors without raising (e.g. a chunk it could not write)
                 held.seek(0)
                 text = held.read().decode(errors="replace")
+            if "h5py" in text or "HDF5" in text:
+                # HDF5 reported errors without raising (e.g. a chunk it could not write)
                 m = re.search(r"error message = '([^']*)'", text)
                 raise RuntimeError(f"file write failed: {m.group(1)}" if m else "HDF5 reported an error")
         except (OSError, RuntimeError, ValueError) as exc:
@@ -201,6 +211,8 @@ class ResultWriter:
             os.dup2(saved, 2)
             os.close(saved)
             held.close()
+            if text:  # anything else printed meanwhile (another library's warning) is shown
+                os.write(2, text.encode())
 
     def _unmute(self):
         fd = getattr(self, "_saved_fd", None)

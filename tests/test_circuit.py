@@ -342,6 +342,11 @@ def test_bad_argument_types_are_parameter_errors(kw, culprit):
         simulate(_rc(), **args)
 
 
+def test_zero_dimensional_arrays_are_numbers():
+    r = simulate(_rc(), t_end=np.array(1e-3), dt=np.array(1e-5))
+    assert r.stats["steps"] == 100
+
+
 def test_numpy_scalars_are_converted():
     # (a numpy integer reaching the kernel compiled another specialisation of it)
     a = simulate(_rc(), t_end=np.float64(1e-3), dt=np.float32(1e-5), decimation=np.int32(2), controls=None)

@@ -155,3 +155,29 @@ def test_sigkill_mid_write_leaves_no_file_under_the_final_name(tmp_path):
     assert not final.exists()
     with pytest.raises(ResultFileError):
         load_result(final)
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix", reason="POSIX signals")
+def test_an_interrupt_after_the_kernels_last_return_is_not_lost(tmp_path):
+    """SIGINT noted while the kernel runs is raised at its next return; one arriving
+    after the last return (here from the event sink of the final chunk) was dropped."""
+    from pwlsim import Interrupted
+
+    def sink(events, config):
+        os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(Interrupted):
+        _run(out=tmp_path / "r.h5", event_sink=sink)
+    assert os.listdir(tmp_path) == []  # noted before the file was finished: nothing written
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_streamed_run_without_stderr(tmp_path):
+    # (sys.stderr None, as under pythonw or '2>&-': the write guard must not need it)
+    code = ("import sys; sys.path.insert(0, %r); sys.stderr = None\n"
+            "from helpers import buck\nfrom pwlsim import simulate\nfrom pwlsim.control import PWM\n"
+            "simulate(buck(), t_end=1e-3, dt=1e-6, controls=[PWM('g', 20e3, 0.3)], out=%r)\nprint('ok')\n"
+            % (os.path.dirname(__file__), str(tmp_path / "r.h5")))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
+    assert load_result(tmp_path / "r.h5").stats["steps"] == 1000

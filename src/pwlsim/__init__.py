@@ -4,6 +4,7 @@ from ._errors import (
     CircuitError,
     DeviceDataError,
     DriveCycleError,
+    Interrupted,
     ParameterError,
     PwlsimError,
     ResultFileError,
@@ -32,4 +33,5 @@ __all__ = [
     "ScenarioError",
     "DriveCycleError",
     "ResultFileError",
+    "Interrupted",
 ]

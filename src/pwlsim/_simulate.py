@@ -92,6 +92,8 @@ class SimSettings:
     def __post_init__(self):
         for p in ("dt", "t_end", "i_tol", "v_tol"):
             v = getattr(self, p)
+            if isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iuf":
+                v = v.item()
             ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
             ok = ok and math.isfinite(float(v)) and float(v) > 0
             if not ok:
@@ -347,12 +349,15 @@ class _DeferredSignals:
     def __init__(self):
         self.got = None
         self.old = {}
+        self.outer = None
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
             for sig, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL)):
                 cur = signal.getsignal(sig)
-                if cur is default or getattr(cur, "_pwlsim_raise", False):
+                if isinstance(getattr(cur, "__self__", None), _DeferredSignals):
+                    self.outer = cur.__self__  # a run inside a run (e.g. from an event sink): its flag
+                elif cur is default or getattr(cur, "_pwlsim_raise", False):
                     self.old[sig] = cur
                     signal.signal(sig, self._note)
         return self
@@ -362,8 +367,9 @@ class _DeferredSignals:
             self.got = signum
 
     def check(self):
-        if self.got is not None:
-            raise Interrupted(self.got)
+        got = self.got if self.got is not None else (self.outer.got if self.outer is not None else None)
+        if got is not None:
+            raise Interrupted(got)
 
     def __exit__(self, exc_type, exc, tb):
         for sig, h in self.old.items():
@@ -575,19 +581,21 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         "controls": [repr(c) for c in controls],
         "components": _component_reprs(net),
     }
-    writer = ResultWriter(out, sig_names, int_names, ss.dev_names, meta) if out is not None else None
     chunks_rec, chunks_ev, chunks_evm = [], [], []
     bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=st.t_end, unit="s sim", unit_scale=True, leave=False)
-    wall0 = time.perf_counter()
     x_init = None
     signals = _DeferredSignals()
+    writer = None
     n_samples = 0
     try:
-        signals.__enter__()
+        signals.__enter__()  # (before h5py creates the file: an interrupt there was dropped too)
+        writer = ResultWriter(out, sig_names, int_names, ss.dev_names, meta) if out is not None else None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=st.t_end, unit="s sim", unit_scale=True, leave=False)
+        wall0 = time.perf_counter()
+        signals.check()
         while True:
             status = run_kernel(
                 ss.dev_kind, ss.dev_gate, ss.dev_Vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
@@ -663,11 +671,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             "wall_time_s": wall,
             "constrained_configurations": int(sum(1 for c in cache.data if c.constrained)),
         }
+        signals.check()  # (an interrupt noted after the kernel's last return: nothing written)
         if writer is not None:
             writer.finish(stats, energy, x_end, net.state_names())
             writer = None
         # the next process starts with the configurations this one built (statespace._diskcache)
         ss.save_configurations()
+        signals.check()  # (the file is complete; the interrupt still stops the caller)
     except BaseException as exc:
         if writer is not None:
             writer.abort()

@@ -179,40 +179,50 @@ class ResultWriter:
         # never while a failure has it muted)
         if threading.current_thread() is threading.main_thread() and getattr(self, "_saved_fd", None) is None:
             try:
-                sys.stderr.flush()
+                if sys.stderr is not None:
+                    sys.stderr.flush()
                 held = tempfile.TemporaryFile()
                 saved = os.dup(2)
                 os.dup2(held.fileno(), 2)
-            except (OSError, ValueError):  # (no descriptor to spare, or no stderr: write unguarded)
+            except (OSError, ValueError):  # (no descriptor to spare, or none open on 2: unguarded)
+                if saved is not None:
+                    os.close(saved)
                 if held is not None:
                     held.close()
                 held = saved = None
+        failed = None
+        text = ""
         try:
             fn()
-            text = ""
             if held is not None and os.fstat(held.fileno()).st_size > 0:
                 held.seek(0)
                 text = held.read().decode(errors="replace")
-            if "h5py" in text or "HDF5" in text:
+            if "HDF5" in text or "h5py" in text:
                 # HDF5 reported errors without raising (e.g. a chunk it could not write)
                 m = re.search(r"error message = '([^']*)'", text)
                 raise RuntimeError(f"file write failed: {m.group(1)}" if m else "HDF5 reported an error")
-        except (OSError, RuntimeError, ValueError) as exc:
+        except (OSError, RuntimeError) as exc:  # HDF5's and h5py's write errors
+            failed = exc
+        finally:
             if saved is not None:
-                self._saved_fd = saved  # stderr muted until abort()
-                null = os.open(os.devnull, os.O_WRONLY)
-                os.dup2(null, 2)
-                os.close(null)
+                if failed is not None:
+                    self._saved_fd = saved  # stderr muted until abort()
+                    null = os.open(os.devnull, os.O_WRONLY)
+                    os.dup2(null, 2)
+                    os.close(null)
+                else:  # success, or another exception (an interrupt, a bug): stderr back now
+                    os.dup2(saved, 2)
+                    os.close(saved)
                 held.close()
-            err = ResultFileError(f"cannot write {self.path!r}: {' '.join(str(exc).split())[:160]}")
+        if failed is not None:
+            err = ResultFileError(f"cannot write {self.path!r}: {' '.join(str(failed).split())[:160]}")
             err.hdf5_broken = True
             raise err from None
-        if saved is not None:
-            os.dup2(saved, 2)
-            os.close(saved)
-            held.close()
-            if text:  # anything else printed meanwhile (another library's warning) is shown
+        if text:  # anything else printed meanwhile (another library's warning) is shown
+            try:
                 os.write(2, text.encode())
+            except OSError:  # pragma: no cover
+                pass
 
     def _unmute(self):
         fd = getattr(self, "_saved_fd", None)

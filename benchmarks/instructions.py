@@ -1,6 +1,6 @@
 """Instruction counts of one R1 ``simulate()``: a measure the host's speed drift cannot move.
 
-    python benchmarks/instructions.py [--t-end 0.02] [--dt 5e-5] [--integrals] [--json OUT.json]
+    python benchmarks/instructions.py [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound] [--json OUT.json]
 
 Runs R1 under ``valgrind --tool=callgrind`` with collection switched on only around one
 ``simulate()`` (after a warm-up run in the same process, so the numba cache load and the
@@ -9,7 +9,9 @@ helper compiled here with ``cc``. Prints JSON: the instructions of the kernel
 (``Dispatcher_call``, inclusive: the numba code and the libm it calls) and of the whole
 measured region (which includes the benchmark's circuit build in ``_worker._simulate``).
 Needs valgrind (with its headers) and a C compiler; takes ~7 min for the default 0.02 s.
-Set ``PYTHONPATH`` to measure another checkout's ``src``.
+Set ``PYTHONPATH`` to measure another checkout's ``src``. With ``--bound`` the measured
+region runs the hand-written R1 kernel of ``bound_r1.py`` instead (the floor a generated
+kernel could approach; integrals do not apply).
 """
 
 import argparse
@@ -34,10 +36,12 @@ import ctypes, sys
 sys.path.insert(0, {here!r})
 lib = ctypes.CDLL({lib!r})
 import _worker as W
-T, dt, integ = {t_end!r}, {dt!r}, {integ!r}
-W._simulate("R1", 0.002, dt, integrals=integ)  # warm-up: the cached kernel and the configurations
+import bound_r1 as B
+T, dt, integ, bound = {t_end!r}, {dt!r}, {integ!r}, {bound!r}
+run = (lambda t: B.run_bound(t, dt)) if bound else (lambda t: W._simulate("R1", t, dt, integrals=integ))
+run(0.002)  # warm-up: the cached kernel and the configurations
 lib.cg_start()
-W._simulate("R1", T, dt, integrals=integ)
+run(T)
 lib.cg_stop()
 """
 
@@ -47,6 +51,7 @@ def main():
     ap.add_argument("--t-end", type=float, default=0.02)
     ap.add_argument("--dt", type=float, default=5e-5)
     ap.add_argument("--integrals", action="store_true", help="with the conduction integrals (default off)")
+    ap.add_argument("--bound", action="store_true", help="the hand-written R1 kernel of bound_r1.py")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     for tool in ("valgrind", "callgrind_annotate", "cc"):
@@ -60,7 +65,8 @@ def main():
         subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-o", lib, src], check=True)
         script = os.path.join(d, "run.py")
         with open(script, "w") as f:
-            f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals))
+            f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals,
+                                bound=a.bound))
         out = os.path.join(d, "cg.out")
         env = dict(os.environ, PWLSIM_CACHE_DIR="off")
         # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
@@ -75,7 +81,7 @@ def main():
     total = int(re.search(r"^\s*([\d,]+) \(100\.0%\)\s+PROGRAM TOTALS", ann, re.M).group(1).replace(",", ""))
     m = re.search(r"^\s*([\d,]+) \([\d. ]+%\)\s+\S*_dispatcher\.cpp:Dispatcher_call", ann, re.M)
     kernel = int(m.group(1).replace(",", "")) if m else None
-    row = {"case": "R1", "tool": "pwlsim (callgrind)", "t_end": a.t_end, "dt": a.dt, "integrals": a.integrals,
+    row = {"case": "R1", "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else "pwlsim (callgrind)", "t_end": a.t_end, "dt": a.dt, "integrals": a.integrals and not a.bound,
            "kernel_instructions": kernel, "measured_region_instructions": total}
     text = json.dumps(row, indent=1)
     print(text)

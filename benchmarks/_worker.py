@@ -74,7 +74,7 @@ def _timed_config_cache():
     S._ConfigCache.add = add
 
 
-def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True):
+def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True, specialise=False):
     from pwlsim import simulate
 
     _timed_config_cache()
@@ -85,7 +85,7 @@ def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True):
     pr = probes or pr
     t0 = time.perf_counter()
     r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=pr, x0=x0, decimation=decimation,
-                 settings=None if integrals else {"integrals": False})
+                 settings={"integrals": integrals, "specialise": specialise})
     return r, time.perf_counter() - t0, f1
 
 
@@ -146,21 +146,27 @@ def task_pwlsim(a):
     t_imp = time.perf_counter() - t_imp
     load0 = os.getloadavg()[0]
     integ = a.get("integrals", True)
-    r, cold, f1 = _simulate(case, t_end, dt, integrals=integ)
+    spec = a.get("specialise", False)
+    r, cold, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
     walls, kern, cpus, builds = [], [], [], []
     for _ in range(rep):
         c0 = time.process_time()
-        r, w, f1 = _simulate(case, t_end, dt, integrals=integ)
+        r, w, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
         cpus.append(time.process_time() - c0)
         walls.append(w)
         builds.append(_BUILD[0])
         kern.append(r.stats["wall_time_s"] - _BUILD[0])
     wall = statistics.median(walls)
     st = dict(r.stats)
-    row = _row(case, "pwlsim" if integ else "pwlsim (integrals off)",
+    tool = "pwlsim" if integ else "pwlsim (integrals off)"
+    if spec:
+        tool = tool[:-1] + ", specialised)" if tool.endswith(")") else tool + " (specialised)"
+    row = _row(case, tool,
                f"dt={dt:g} s, t_end={t_end:g} s, median of {rep} (after 1 warm-up), "
                "simulate() wall incl. configuration build and result assembly"
-               + ("" if integ else "; conduction integrals off (waveforms only)"), t_end, wall, st,
+               + ("" if integ else "; conduction integrals off (waveforms only)")
+               + ("; kernel specialised to the circuit's structure (settings specialise=True; cold_wall_s "
+                  "includes its compilation)" if spec else ""), t_end, wall, st,
                cold_wall_s=cold, import_s=t_imp, walls_s=walls,
                kernel_wall_s=statistics.median(kern), kernel_wall_min_s=min(kern),
                config_build_s=statistics.median(builds), configs_built=_BUILD[1],

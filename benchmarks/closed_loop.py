@@ -1,7 +1,11 @@
 """R2 / R3 of issue 7: the paper's two drivetrains in closed loop at the 50 kW point,
 loss integrals on; prints JSON rows (simulated seconds per wall second).
 
-    python benchmarks/closed_loop.py [--t-end 0.2] [--json OUT.json]
+    python benchmarks/closed_loop.py [--t-end 0.2] [--specialise] [--json OUT.json]
+
+With ``--specialise`` each case also runs at dt = 25 us with the kernel specialised to
+its structure (``settings={"specialise": True}``); ``compile_s`` is that kernel's first
+call (its compilation: the configuration cache is off, so it is not kept on disk).
 """
 
 import os
@@ -23,6 +27,7 @@ from pwlsim.studies import build_conventional, build_dual_inverter
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--t-end", type=float, default=0.2)
+    ap.add_argument("--specialise", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     sc = load_scenario()
@@ -30,15 +35,22 @@ def main():
     for case, build in (("R2", build_conventional), ("R3", build_dual_inverter)):
         s = build(sc)
         simulate(s.circuit, t_end=0.01, dt=25e-6, controls=s.controls, probes=[s.v_phase_probe])  # JIT warm-up
-        for dt in (1e-6, 25e-6):
+        for dt, spec in [(1e-6, False), (25e-6, False)] + ([(25e-6, True)] if a.specialise else []):
+            extra = {}
+            if spec:
+                t0 = time.perf_counter()
+                simulate(s.circuit, t_end=0.01, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
+                         settings={"specialise": True})
+                extra = {"compile_s": time.perf_counter() - t0}
             walls = []
             for _ in range(3):
                 t0 = time.perf_counter()
                 r = simulate(s.circuit, t_end=a.t_end, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
-                             decimation=10 if dt < 5e-6 else 1)
+                             decimation=10 if dt < 5e-6 else 1, settings={"specialise": spec})
                 walls.append(time.perf_counter() - t0)
             w = sorted(walls)[1]
-            rows.append({"case": case, "tool": "pwlsim", "settings": {"system": s.name, "dt": dt, "losses": "integrals on"},
+            rows.append({"case": case, "tool": "pwlsim (specialised)" if spec else "pwlsim", **extra,
+                         "settings": {"system": s.name, "dt": dt, "losses": "integrals on"},
                          "sim_s": a.t_end, "wall_s": w, "sim_s_per_wall_s": a.t_end / w,
                          "events": r.stats["events"], "substeps": r.stats["substeps"],
                          "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})

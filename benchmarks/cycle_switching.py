@@ -1,7 +1,11 @@
 """R4 of issue 7: a whole EPA cycle at switching level, closed loop, either drivetrain;
 prints one JSON row (wall time, peak RSS, eq. (19) efficiency beside the analytic tier).
 
-    python benchmarks/cycle_switching.py highway [--system dual_inverter] [--t-end S] [--dt 25e-6] [--json OUT.json]
+    python benchmarks/cycle_switching.py highway [--system dual_inverter] [--t-end S] [--dt 25e-6] [--specialise]
+        [--json OUT.json]
+
+``--specialise``: the kernel specialised to the drivetrain's structure; its compilation
+falls into the warm-up call (``warm_up_call_s``), not into ``wall_s``.
 """
 
 import os
@@ -30,20 +34,24 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--no-pulse-inhibit", action="store_true", help="keep switching at standstill")
     ap.add_argument("--system", choices=["conventional", "dual_inverter"], default="conventional")
+    ap.add_argument("--specialise", action="store_true", help="kernel specialised to the circuit's structure")
     a = ap.parse_args()
     sc = load_scenario()
     yard = [task_yardstick({"when": "before"})]
     t0 = time.perf_counter()
-    run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=0.2, system=a.system)  # JIT warm-up (cache load or compile)
+    run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=0.2, system=a.system,
+                        specialise=a.specialise)  # JIT warm-up (cache load or compile)
     warm = time.perf_counter() - t0
-    o = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, pulse_inhibit=not a.no_pulse_inhibit, system=a.system)
+    o = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, pulse_inhibit=not a.no_pulse_inhibit, system=a.system,
+                            specialise=a.specialise)
     o.pop("_series")
     yard.append(task_yardstick({"when": "after"}))
     analytic = run_cycle(sc, a.cycle).efficiency(a.system)
-    row = {"case": "R4", "tool": "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
+    row = {"case": "R4", "tool": "pwlsim (specialised)" if a.specialise else "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
                                                          "losses": "extracted (event sink, integrals)",
                                                          "whole_cycle": a.t_end is None,
-                                                         "pulse_inhibit": o["pulse_inhibit"]},
+                                                         "pulse_inhibit": o["pulse_inhibit"],
+                                                         "specialise": a.specialise},
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
            "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"],

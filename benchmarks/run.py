@@ -283,6 +283,12 @@ def main(argv=None):
         R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
                  "integrals": False})
 
+    # ---- the same with the kernel specialised to R1's structure (compiled in the warm-up run)
+    for dt in ([] if quick else [5e-5]):
+        log(f"R1 pwlsim dt={dt:g}, integrals off, specialised kernel (~1 min compile)")
+        R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
+                 "integrals": False, "specialise": True})
+
     # ---- the same with the default (multi-threaded) OpenBLAS
     if not args.default_blas_threads and not quick:
         log("R1 dt=1e-6 and warm start with default BLAS threads")
@@ -305,7 +311,7 @@ def main(argv=None):
     # ---- R2 / R3: both drivetrains in closed loop at 50 kW, loss integrals on
     t_cl = 0.2 if quick else 1.0
     log(f"R2/R3 closed loop, {t_cl} s")
-    R.script("closed_loop.py", ["--t-end", str(t_cl)])
+    R.script("closed_loop.py", ["--t-end", str(t_cl)] + ([] if quick else ["--specialise"]))
 
     # ---- R4: whole EPA cycles at switching level, both drivetrains (see cycle_switching.py)
     if args.no_r4:
@@ -506,7 +512,8 @@ def summarise(rows):
         for key, f1, f2 in (("", "i1_rel_err", "ripple_rel_err"),
                             ("_own_samples", "i1_rel_err_dense", "ripple_rel_err_dense")):
             ok = [r for r in rows if r.get("case") == "R1" and r.get("sim_s") == 0.1
-                  and r.get("tool") in ("pwlsim", "pwlsim (integrals off)") and r.get(f1) is not None
+                  and r.get("tool") in ("pwlsim", "pwlsim (integrals off)", "pwlsim (integrals off, specialised)")
+                  and r.get(f1) is not None
                   and r[f1] <= TARGETS["i1_rel_err"] and r[f2] <= TARGETS["ripple_rel_err"]]
             if ok:
                 b = max(ok, key=lambda r: r["sim_s_per_wall_s"])
@@ -544,9 +551,15 @@ def summarise(rows):
     for case in ("R2", "R3"):
         cl = [r for r in rows if r.get("case") == case and isinstance(r.get("settings"), dict)
               and r["settings"].get("dt") == 25e-6]
+        gen = [r for r in cl if r.get("tool") == "pwlsim"]
+        spec = [r for r in cl if r.get("tool") == "pwlsim (specialised)"]
+        if gen:
+            s[f"{case}_dt25us_sim_s_per_wall_s"] = gen[0]["sim_s_per_wall_s"]
+        if spec:
+            s[f"{case}_dt25us_specialised_sim_s_per_wall_s"] = spec[0]["sim_s_per_wall_s"]
         if cl:
-            s[f"{case}_dt25us_sim_s_per_wall_s"] = cl[0]["sim_s_per_wall_s"]
-            s[f"target_{case}_10x"] = cl[0]["sim_s_per_wall_s"] >= TARGETS["R23_sim_s_per_wall_s"]
+            best = max(r["sim_s_per_wall_s"] for r in gen + spec)
+            s[f"target_{case}_10x"] = best >= TARGETS["R23_sim_s_per_wall_s"]
     for r in rows:
         if r.get("case") == "R4" and r.get("wall_s"):
             cyc = r["settings"]["cycle"]

@@ -123,3 +123,19 @@ def test_a_full_disk_mid_run_is_one_line_and_leaves_nothing(tmp_path):
     assert len(err.splitlines()) == 1 and err.startswith(f"pwlsim: error: cannot write '{out}'"), err[-2000:]
     assert "File too large" in err
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("flag, expected", [([], False), (["--specialise"], True)])
+def test_simulate_passes_the_specialise_setting(tmp_path, monkeypatch, capsys, flag, expected):
+    import pwlsim._simulate as S
+
+    seen = {}
+    real = S.simulate
+
+    def spy(*args, settings=None, **kw):
+        seen.update(settings or {})
+        return real(*args, settings=dict(settings or {}, specialise=False), **kw)  # (no compile here)
+
+    monkeypatch.setattr(S, "simulate", spy)
+    assert main(["simulate", BUCK, "--t-end", "2e-4", "--out", str(tmp_path / "r.h5"), "--no-progress"] + flag) == 0
+    assert seen.get("specialise") is expected

@@ -75,6 +75,14 @@ class SimSettings:
         audit. ``False`` skips them (about 45 % of the kernel time of a waveform
         run such as issue 7's R1); ``Result.integrals`` is then empty and
         ``Result.energy`` says the audit was not computed.
+    specialise : bool
+        Run a kernel compiled for this circuit's structure (its sizes and its device
+        and input tables as constants; :mod:`pwlsim.kernel._specialise`) instead of
+        the general one. Results are bit-identical; R1 of issue 7 runs ~25 % faster.
+        The first run of a structure compiles for ~1 min; the compiled code is
+        cached beside the configuration cache (``PWLSIM_CACHE_DIR``), so later
+        processes load it. Worth it for long runs (drive cycles), not for one short
+        waveform.
     """
 
     dt: float
@@ -88,6 +96,7 @@ class SimSettings:
     fast_path: bool = True
     record_substeps: bool = False
     integrals: bool = True
+    specialise: bool = False
 
     def __post_init__(self):
         for p in ("dt", "t_end", "i_tol", "v_tol"):
@@ -104,7 +113,7 @@ class SimSettings:
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"simulation setting {p} must be an integer >= {lo}, got {v!r}")
             object.__setattr__(self, p, int(v))
-        for p in ("fast_path", "record_substeps", "integrals"):
+        for p in ("fast_path", "record_substeps", "integrals", "specialise"):
             v = getattr(self, p)
             if not isinstance(v, (bool, np.bool_)):
                 raise ParameterError(f"simulation setting {p} must be True or False, got {v!r}")
@@ -412,7 +421,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         (e.g. switching losses accumulated per chunk over a drive cycle).
     settings : dict, optional
         Further :class:`SimSettings` fields (``i_tol``, ``v_tol``, ``max_iter``,
-        ``buffer``, ``max_substeps``, ``fast_path``, ``record_substeps``, ``integrals``).
+        ``buffer``, ``max_substeps``, ``fast_path``, ``record_substeps``, ``integrals``,
+        ``specialise``).
 
     Returns
     -------
@@ -434,7 +444,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     if settings is not None and not isinstance(settings, dict):
         raise ParameterError(f"simulate(): settings must be a dict of SimSettings fields, got {settings!r}")
     settings = dict(settings or {})
-    allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps", "integrals"}
+    allowed = {"i_tol", "v_tol", "max_iter", "buffer", "max_substeps", "fast_path", "record_substeps", "integrals",
+               "specialise"}
     if set(settings) - allowed:
         raise ParameterError(f"simulate(): unknown setting(s) {sorted(set(settings) - allowed)} (allowed: {sorted(allowed)})")
     st = SimSettings(dt=dt, t_end=t_end, decimation=decimation, **settings)
@@ -594,10 +605,19 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             from tqdm import tqdm
 
             bar = tqdm(total=st.t_end, unit="s sim", unit_scale=True, leave=False)
+        kernel = run_kernel
+        if st.specialise:
+            from .kernel._specialise import specialised_kernel  # (ast, inspect: not at import)
+
+            kernel = specialised_kernel(dict(
+                dev_kind=ss.dev_kind, dev_gate=ss.dev_gate, in_group=in_group, in_kind=in_kind, in_signal=in_signal,
+                rec_rows=rec_rows, int_kind=int_kind, int_row=int_row, int_in=int_in, blk_kind=blk_kind,
+                row_dev_i=ss.row_dev_i, row_dev_v=ss.row_dev_v, fast=int(st.fast_path),
+                rec_sub=int(st.record_substeps), n=n, n_out=ss.n_out, ngrp=len(omega)))
         wall0 = time.perf_counter()
         signals.check()
         while True:
-            status = run_kernel(
+            status = kernel(
                 ss.dev_kind, ss.dev_gate, ss.dev_Vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
                 ss.row_dev_i, ss.row_dev_v, rec_rows, int_kind, int_row, int_in,
                 cache.hkeys, cache.hvals, *cache.arrays(),

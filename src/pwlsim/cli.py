@@ -48,6 +48,9 @@ def _parser():
     s.add_argument("--dt", type=_float, help="fixed step [s] (default: the file's [simulation] dt)")
     s.add_argument("--probe", action="append", default=None, help="quantity to record, e.g. 'I(L1)' (repeatable)")
     s.add_argument("--decimation", type=int, default=None, help="record every n-th step")
+    s.add_argument("--specialise", action="store_true",
+                   help="kernel compiled for this circuit's structure: bit-identical, ~20 %% faster, ~1 min "
+                        "to compile the first time (cached)")
     s.add_argument("--out", required=True, help="result file (HDF5)")
     s.add_argument("--json", action="store_true", help="print a machine-readable summary")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -187,7 +190,8 @@ def _cmd_simulate(a):
     dec = a.decimation if a.decimation is not None else cf.simulation.get("decimation", 1)
     _check_out_file(a.out)
     res = simulate(cf.circuit, t_end=t_end, dt=dt, controls=cf.controls, probes=a.probe, decimation=dec,
-                   out=a.out, keep=False, progress=not a.no_progress and sys.stderr.isatty())
+                   out=a.out, keep=False, progress=not a.no_progress and sys.stderr.isatty(),
+                   settings={"specialise": a.specialise})
     summ = res.summary()
     if a.json:
         print(_json(summ))

@@ -279,7 +279,7 @@ def _group_events(ev, cls, n_cls, t_bin, n_bins):
 
 
 def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=None,
-                        progress=False, system="conventional"):
+                        progress=False, system="conventional", specialise=False):
     """One drivetrain over a drive cycle at switching level.
 
     Parameters
@@ -303,6 +303,10 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         ripple around zero (see ``benchmarks/README.md`` for the effect).
         Conventional drivetrain only (module docstring).
     system : {"conventional", "dual_inverter"}
+    specialise : bool
+        Run the kernel specialised to the drivetrain's structure
+        (:class:`~pwlsim.SimSettings` ``specialise``): bit-identical results, compiled
+        once per structure (~1 min, cached with the configuration cache).
 
     Returns
     -------
@@ -338,7 +342,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     sink = _SwitchingEnergy(StateSpaceModel(c.compile(), []).dev_names, models, t_bin, n_bins)
     wall0 = time.perf_counter()
     r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=[], x0=x0, decimation=dec, event_sink=sink,
-                 progress=progress, settings={"buffer": 1 << 18})
+                 progress=progress, settings={"buffer": 1 << 18, "specialise": bool(specialise)})
     wall = time.perf_counter() - wall0
     tt = r.t
     k = np.searchsorted(tt, t_bin * np.arange(n_bins + 1) - 0.5 * dt)

@@ -1,0 +1,233 @@
+"""The kernel specialised to one circuit's structure: generated code, compiled by numba.
+
+:func:`run_kernel` reads every size (states, inputs, devices, frequency groups, ...)
+and every structural table (device kinds and gates, input kinds and groups, the
+integral channels, ...) from its array arguments, so one compiled kernel serves
+every circuit. The price is paid in every loop: trip counts unknown to the
+compiler, a load and a branch for every device's or input's kind.
+
+:func:`specialised_kernel` writes a copy of ``run_kernel`` in which those are
+constants -- the sizes as integer literals, the tables as global arrays (numba
+freezes a global array into the compiled code) -- and compiles it. The copy is
+made from ``run_kernel``'s own syntax tree (:mod:`ast`), not from a second
+source: the parameters named in :data:`STRUCT_ARRAYS` and :data:`STRUCT_SCALARS`
+are renamed and rebound to the constants at the top of the body, and the size
+assignments (:data:`SIZES`) get literal values. Nothing else changes, and no
+floating-point operation is reordered (numba does not enable fast-math), so the
+results are bit-identical to the general kernel's (``tests/test_kernel_specialise.py``).
+
+Measured on R1 (issue 7, dt = 50 us, integrals off, 0.02 s): 27.6 M -> 21.5 M
+instructions in the kernel (callgrind), 16-17 -> 12.0-12.3 ms per 0.1 s simulated in
+process (``benchmarks/README.md``).
+
+The generated module is keyed by the structure and by the hash of every kernel source
+(:func:`pwlsim.kernel._stamp.sources_hash`), and written to
+``$PWLSIM_CACHE_DIR/kernels`` (default ``~/.cache/pwlsim/kernels``), where numba caches
+its compiled code beside it: the first run of a structure compiles for ~1 min, later
+processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off`` it goes to a directory of
+this process, compiled without numba's cache.
+"""
+
+from __future__ import annotations
+
+import ast
+import atexit
+import hashlib
+import importlib.util
+import inspect
+import os
+import shutil
+import sys
+import tempfile
+import threading
+
+import numpy as np
+
+__all__ = ["STRUCT_ARRAYS", "STRUCT_SCALARS", "SIZES", "specialised_kernel", "kernel_dir", "generated_source"]
+
+#: array parameters of run_kernel that describe the circuit's structure (int64, 1-d)
+STRUCT_ARRAYS = ("dev_kind", "dev_gate", "in_group", "in_kind", "in_signal", "rec_rows", "int_kind", "int_row",
+                 "int_in", "blk_kind")
+#: integer parameters that are structure (the device-row offsets) or a fixed setting
+STRUCT_SCALARS = ("row_dev_i", "row_dev_v", "fast", "rec_sub")
+#: size assignments in run_kernel's body and the structure entries that give them
+SIZES = {"n": "n", "m": "in_group", "nd": "dev_kind", "n_out": "n_out", "nb": "blk_kind", "ngrp": "ngrp",
+         "ni": "int_kind", "nrec": "rec_rows"}
+
+_LOCK = threading.Lock()
+_LOADED = {}  # key -> run_kernel of the generated module
+_TMP = []  # this process's directory when the on-disk cache is off
+_SRC_HASH = []  # hash of the kernel sources, once per process (as the numba cache stamp)
+
+
+def kernel_dir():
+    """Directory of the generated kernels, or None when ``PWLSIM_CACHE_DIR`` is off."""
+    from ..statespace._diskcache import cache_dir
+
+    d = cache_dir()  # .../configurations, or None
+    return None if d is None else os.path.join(os.path.dirname(d), "kernels")
+
+
+def _structure(struct):
+    """Validated, canonical copy of a structure: arrays as int64 tuples, ints as int."""
+    out = {}
+    for k in STRUCT_ARRAYS:
+        a = np.asarray(struct[k])
+        if a.ndim != 1 or a.dtype.kind not in "iu":
+            raise ValueError(f"structure entry {k} must be a 1-d integer array")
+        out[k] = tuple(int(v) for v in a)
+    for k in STRUCT_SCALARS + ("n", "n_out", "ngrp"):
+        out[k] = int(struct[k])
+    return out
+
+
+def _key(s, src_hash):
+    h = hashlib.sha256(src_hash.encode())
+    h.update(repr(sorted(s.items())).encode())
+    return h.hexdigest()[:24]
+
+
+def generated_source(s, cache):
+    """Source of the module holding run_kernel specialised to structure ``s``."""
+    from . import _kernel
+
+    src = inspect.getsource(_kernel.run_kernel.py_func)
+    fn = ast.parse(src).body[0]
+    assert isinstance(fn, ast.FunctionDef) and fn.name == "run_kernel"
+    renamed = set(STRUCT_ARRAYS) | set(STRUCT_SCALARS)
+    for a in fn.args.args:
+        if a.arg in STRUCT_SCALARS:
+            a.arg = f"_arg_{a.arg}"  # the argument is passed and ignored
+    sizes = {"n": s["n"], "n_out": s["n_out"], "ngrp": s["ngrp"]}
+    for name, entry in SIZES.items():
+        if entry in STRUCT_ARRAYS:
+            sizes[name] = len(s[entry])
+    done = set()
+    for node in fn.body:
+        if (isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)
+                and node.targets[0].id in SIZES and node.targets[0].id not in done):
+            node.value = ast.Constant(sizes[node.targets[0].id])
+            done.add(node.targets[0].id)
+    if done != set(SIZES):
+        raise RuntimeError(f"run_kernel: size assignments {sorted(set(SIZES) - done)} not found (the generator "
+                           "and the kernel disagree)")
+    # every read of a structure parameter becomes the constant itself (a global array,
+    # an integer literal): a local alias of the global array measured 5 % more
+    # instructions than the direct reads on R1
+    consts = {k: f"_S_{k}" for k in STRUCT_ARRAYS}
+
+    class _Subst(ast.NodeTransformer):
+        def visit_Call(self, node):
+            # arguments of calls keep the arrays passed in (helpers compiled once)
+            node.func = self.visit(node.func)
+            node.args = [a if isinstance(a, ast.Name) and a.id in consts else self.visit(a) for a in node.args]
+            node.keywords = [self.visit(k) for k in node.keywords]
+            return node
+
+        def visit_Name(self, node):
+            if node.id in consts and isinstance(node.ctx, ast.Load):
+                return ast.copy_location(ast.Name(consts[node.id], ast.Load()), node)
+            if node.id in STRUCT_SCALARS and isinstance(node.ctx, ast.Load):
+                return ast.copy_location(ast.Constant(s[node.id]), node)
+            if node.id in renamed and not isinstance(node.ctx, ast.Load):
+                raise RuntimeError(f"run_kernel assigns to its parameter {node.id}: cannot specialise it")
+            return node
+
+    fn.body = [_Subst().visit(node) for node in fn.body]
+    for dec in fn.decorator_list:
+        if isinstance(dec, ast.Call):
+            for kw in dec.keywords:
+                if kw.arg == "cache":
+                    kw.value = ast.Constant(bool(cache))
+    ast.fix_missing_locations(fn)
+    lines = [
+        '"""run_kernel specialised to one circuit structure (generated by pwlsim.kernel._specialise)."""',
+        "import numpy as np",
+        "from numba import njit",
+        "import pwlsim.kernel._kernel as _K",
+        "",
+        "globals().update({k: v for k, v in vars(_K).items() if not k.startswith('__') and k != 'run_kernel'})",
+        "",
+    ]
+    for k in STRUCT_ARRAYS:
+        lines.append(f"_S_{k} = np.array({list(s[k])!r}, dtype=np.int64)")
+    lines += ["", "", ast.unparse(fn), ""]
+    return "\n".join(lines)
+
+
+def _tmp_dir():
+    if not _TMP:
+        d = tempfile.mkdtemp(prefix="pwlsim-kernels-")
+        _TMP.append(d)
+        atexit.register(shutil.rmtree, d, True)
+    return _TMP[0]
+
+
+def specialised_kernel(struct):
+    """run_kernel compiled for one structure (see the module docstring).
+
+    Parameters
+    ----------
+    struct : dict
+        The arrays named in :data:`STRUCT_ARRAYS` and the integers named in
+        :data:`STRUCT_SCALARS`, plus ``n`` (states), ``n_out`` (output rows) and
+        ``ngrp`` (frequency groups): exactly the values the call will pass.
+
+    Returns
+    -------
+    callable
+        A function with run_kernel's signature. Its first call compiles it (or
+        loads numba's cache of it).
+    """
+    from ._stamp import kernel_sources_memo, sources_hash
+
+    s = _structure(struct)
+    if not _SRC_HASH:
+        _SRC_HASH.append(sources_hash(kernel_sources_memo()))
+    src_hash = _SRC_HASH[0]
+    key = _key(s, src_hash)
+    with _LOCK:
+        fn = _LOADED.get(key)
+        if fn is not None:
+            return fn
+        d = kernel_dir()
+        cache = d is not None
+        if cache:
+            try:
+                os.makedirs(d, exist_ok=True)
+            except OSError:
+                d, cache = _tmp_dir(), False
+        else:
+            d = _tmp_dir()
+        text = generated_source(s, cache)
+        path = os.path.join(d, f"k_{key}.py")
+        try:
+            with open(path, encoding="utf-8") as f:
+                same = f.read() == text
+        except OSError:
+            same = False
+        if not same:
+            # written whole or not at all (a concurrent writer writes the same text)
+            fd, tmp = tempfile.mkstemp(dir=d, prefix=".k_", suffix=".tmp")
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as f:
+                    f.write(text)
+                os.replace(tmp, path)
+            except BaseException:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
+                raise
+        name = f"pwlsim_kernel_{key}"
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            sys.modules.pop(name, None)
+            raise
+        fn = mod.run_kernel
+        _LOADED[key] = fn
+        return fn

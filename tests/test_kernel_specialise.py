@@ -1,0 +1,148 @@
+"""The kernel specialised to one circuit structure (pwlsim.kernel._specialise).
+
+It must give *bit-identical* results to the general kernel (it is the same syntax
+tree with the structure as constants; no floating-point operation is reordered).
+One run compiles it (~30-60 s, once per suite: the conftest turns the on-disk caches
+off); the other tests check the generator without compiling.
+"""
+
+import ast
+
+import numpy as np
+import pytest
+
+from pwlsim import ParameterError, simulate
+from pwlsim._simulate import SimSettings
+from pwlsim.circuit import Capacitor, Circuit, Resistor, ThreePhaseInverter, VoltageSource
+from pwlsim.control import SPWM3
+from pwlsim.kernel import _specialise as SP
+from pwlsim.machines import PMSM, PMSMParams
+
+
+def _drive():
+    """Three-phase inverter with a DC link (source resistance, capacitor) on a PMSM,
+    natural-sampled SPWM with dead time: transistor/diode commutations, diode
+    freewheeling in the dead time, current zero crossings, conduction integrals."""
+    c = Circuit("spec")
+    c.add(VoltageSource("Vdc", "s", "0", value=800.0))
+    c.add(Resistor("Rs", "s", "p", R=0.02))
+    c.add(Capacitor("Cdc", "p", "0", C=200e-6))
+    c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c", V_ce0=0.8, R_on=2e-3, V_f=0.9, R_D=1.5e-3))
+    mot = PMSMParams()
+    M = PMSM("M", ("a", "b", "c"), mot, 3000.0)
+    c.add(M)
+    we = mot.p * 3000.0 * 2 * np.pi / 60
+    ctl = [SPWM3("inv", 20e3, 0.8, we / (2 * np.pi), theta0=1.7, dead_time=1e-6)]
+    net = c.compile()
+    x0 = np.zeros(len(net.state_names()))
+    x0[net.state_names().index("V(Cdc)")] = 800.0
+    return c, ctl, x0
+
+
+def _run(specialise):
+    c, ctl, x0 = _drive()
+    return simulate(c, t_end=4e-3, dt=10e-6, controls=ctl, x0=x0,
+                    probes=["I(M.La)", "I(M.Lb)", "V(p)", "V(a,b)", "I(inv.a.hi.T)", "I(inv.a.lo.D)"],
+                    settings={"specialise": specialise})
+
+
+def test_bit_identical_to_the_general_kernel():
+    g0 = _run(False)  # (also fills the in-process configuration cache: the counts of
+    s = _run(True)    # iterations resumed after a configuration build differ in a first run)
+    g = _run(False)
+    assert any(f.signatures for f in SP._LOADED.values())  # the specialised kernel ran
+    assert np.array_equal(g0.signals, g.signals) and np.array_equal(g0.events, g.events)
+    assert g.stats["located_crossings"] > 0 and g.stats["events"] > 500  # the branches ran
+    assert np.array_equal(g.t, s.t)
+    assert np.array_equal(g.signals, s.signals)
+    assert g.integral_names == s.integral_names and len(g.integral_names) > 10
+    assert np.array_equal(g.integrals, s.integrals)
+    assert np.array_equal(g.events, s.events)
+    assert np.array_equal(g.event_config, s.event_config)
+    assert np.array_equal(g.final_state, s.final_state)
+    for k, v in g.stats.items():
+        if k not in ("wall_time_s", "configurations_added", "configurations_built", "configurations_loaded"):
+            assert s.stats[k] == v, k
+    assert g.energy == s.energy
+
+
+def _struct(**over):
+    s = dict(dev_kind=np.array([1, 2, 1, 2]), dev_gate=np.array([0, -1, 1, -1]), in_group=np.array([0, 0, 1]),
+             in_kind=np.array([0, 1, 2]), in_signal=np.zeros(3, np.int64), rec_rows=np.arange(2),
+             int_kind=np.array([0, 1]), int_row=np.array([3, 3]), int_in=np.array([0, 0]), blk_kind=np.array([3]),
+             row_dev_i=2, row_dev_v=6, fast=1, rec_sub=0, n=2, n_out=10, ngrp=2)
+    s.update(over)
+    return s
+
+
+def test_generated_source_has_the_structure_as_constants():
+    text = SP.generated_source(SP._structure(_struct()), cache=True)
+    compile(text, "generated", "exec")  # valid Python
+    tree = ast.parse(text)
+    fn = [n for n in tree.body if isinstance(n, ast.FunctionDef)][0]
+    assigns = {n.targets[0].id: n.value.value for n in fn.body
+               if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name) and isinstance(n.value, ast.Constant)}
+    assert {k: assigns[k] for k in SP.SIZES} == dict(n=2, m=3, nd=4, n_out=10, nb=1, ngrp=2, ni=2, nrec=2)
+    assert "_S_dev_kind = np.array([1, 2, 1, 2], dtype=np.int64)" in text
+    # no read of a structure parameter is left: they are renamed or replaced
+    names = {n.id for n in ast.walk(fn) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+    assert not names & set(SP.STRUCT_SCALARS)
+    assert "_S_dev_kind" in names and "dev_kind" in names  # subscripts constant; helper arguments passed on
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name):
+            assert node.value.id not in SP.STRUCT_ARRAYS
+    assert "cache=True" in text and "cache=False" in SP.generated_source(SP._structure(_struct()), cache=False)
+
+
+def test_structures_get_their_own_kernels():
+    h = "0" * 64
+    a = SP._key(SP._structure(_struct()), h)
+    assert a == SP._key(SP._structure(_struct(dev_kind=[1, 2, 1, 2])), h)  # canonical: list or array
+    assert a != SP._key(SP._structure(_struct(dev_gate=np.array([1, -1, 0, -1]))), h)
+    assert a != SP._key(SP._structure(_struct(fast=0)), h)
+    assert a != SP._key(SP._structure(_struct(n=3)), h)
+    assert a != SP._key(SP._structure(_struct()), "1" * 64)  # another kernel source
+
+
+def test_generator_and_kernel_must_agree(monkeypatch):
+    monkeypatch.setitem(SP.SIZES, "n_bogus", "n")
+    with pytest.raises(RuntimeError, match="n_bogus"):
+        SP.generated_source(SP._structure(_struct()), cache=True)
+
+
+def test_structure_entries_are_checked():
+    with pytest.raises(ValueError, match="dev_kind"):
+        SP._structure(_struct(dev_kind=np.array([[1, 2]])))
+    with pytest.raises(ValueError, match="in_group"):
+        SP._structure(_struct(in_group=np.array([0.5, 1.0])))
+
+
+def test_written_to_the_cache_directory_once(tmp_path, monkeypatch):
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    assert SP.kernel_dir() == str(tmp_path / "kernels")
+    f1 = SP.specialised_kernel(_struct())  # generated and imported, not compiled (not called)
+    files = list((tmp_path / "kernels").glob("k_*.py"))
+    assert len(files) == 1 and "cache=True" in files[0].read_text()
+    assert SP.specialised_kernel(_struct()) is f1
+    monkeypatch.setattr(SP, "_LOADED", {})
+    mtime = files[0].stat().st_mtime_ns
+    SP.specialised_kernel(_struct())  # another process: the same file, not rewritten
+    assert files[0].stat().st_mtime_ns == mtime
+    assert not list((tmp_path / "kernels").glob(".k_*"))  # no temporary left
+
+
+def test_cache_off_uses_a_directory_of_the_process(monkeypatch):
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", "off")
+    monkeypatch.setattr(SP, "_LOADED", {})
+    assert SP.kernel_dir() is None
+    fn = SP.specialised_kernel(_struct(n=5))
+    path = fn.py_func.__code__.co_filename
+    assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
+
+
+def test_the_setting_is_checked():
+    with pytest.raises(ParameterError, match="specialise"):
+        SimSettings(dt=1e-6, t_end=1e-3, specialise="yes")
+    with pytest.raises(ParameterError, match="specialise"):
+        simulate(_drive()[0], t_end=1e-3, dt=1e-5, settings={"specialise": 1})

@@ -877,32 +877,6 @@ def run_kernel(
             for g in range(ngrp):
                 w = omega[g]
                 R[g] = cis(w * th) if w != 0.0 else 1.0 + 0.0j
-            for i in range(n):
-                li = c_lam[ci, i]
-                real = li.imag == 0.0
-                if real:
-                    er = np.exp(li.real * th)
-                    e = complex(er, 0.0)
-                else:
-                    er = 0.0
-                    e = np.exp(rmul(th, li))
-                E[i] = e
-                for g in range(ngrp):
-                    w = omega[g]
-                    if w == 0.0 and real:
-                        zr = -li.real * th
-                        if zr == 0.0:
-                            G[i, g] = th
-                        elif abs(zr) < 0.5:
-                            G[i, g] = th * er * phi1_real(zr)
-                        else:
-                            G[i, g] = (1.0 - er) / (-li.real)
-                        continue
-                    z = complex(-li.real * th, (w - li.imag) * th)
-                    if z.real * z.real + z.imag * z.imag < 0.25:
-                        G[i, g] = rmul(th, cmul(e, phi1_horner(z)))
-                    else:
-                        G[i, g] = cdiv(R[g] - e, complex(-li.real, w - li.imag))
             for g in range(ngrp):
                 for i in range(n):
                     wu[g, i] = 0.0
@@ -918,6 +892,44 @@ def run_kernel(
                 g = in_group[k]
                 for i in range(n):
                     wu[g, i] += cmul(c_W[ci, i, k], uk)
+            # the eigen-coefficients, only where an input drives the mode (wu != 0: the
+            # others are never read) and once per distinct eigenvalue (a symmetric
+            # three-phase winding has a repeated one; lam = 0 needs no exponential)
+            for i in range(n):
+                li = c_lam[ci, i]
+                if i > 0 and li == c_lam[ci, i - 1]:
+                    E[i] = E[i - 1]
+                    for g in range(ngrp):
+                        G[i, g] = G[i - 1, g]
+                    continue
+                real = li.imag == 0.0
+                if real:
+                    er = np.exp(li.real * th) if li.real != 0.0 else 1.0
+                    e = complex(er, 0.0)
+                else:
+                    er = 0.0
+                    e = np.exp(rmul(th, li))
+                E[i] = e
+                # (all groups of a repeated eigenvalue are computed: the copy above needs them)
+                rep = i + 1 < n and c_lam[ci, i + 1] == li
+                for g in range(ngrp):
+                    if wu[g, i] == 0.0 and not rep:
+                        continue
+                    w = omega[g]
+                    if w == 0.0 and real:
+                        zr = -li.real * th
+                        if zr == 0.0:
+                            G[i, g] = th
+                        elif abs(zr) < 0.5:
+                            G[i, g] = th * er * phi1_real(zr)
+                        else:
+                            G[i, g] = (1.0 - er) / (-li.real)
+                        continue
+                    z = complex(-li.real * th, (w - li.imag) * th)
+                    if z.real * z.real + z.imag * z.imag < 0.25:
+                        G[i, g] = rmul(th, cmul(e, phi1_horner(z)))
+                    else:
+                        G[i, g] = cdiv(R[g] - e, complex(-li.real, w - li.imag))
             for half in range(2):
                 # half 0: x -> xm; half 1: xm -> x1 with the inputs advanced by R
                 for i in range(n):

@@ -285,7 +285,7 @@ def main(argv=None):
 
     # ---- the same with the kernel specialised to R1's structure (compiled in the warm-up run)
     for dt in ([] if quick else [5e-5]):
-        log(f"R1 pwlsim dt={dt:g}, integrals off, specialised kernel (~1 min compile)")
+        log(f"R1 pwlsim dt={dt:g}, integrals off, specialised kernel (~30 s compile)")
         R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
                  "integrals": False, "specialise": True})
 

@@ -2,7 +2,7 @@
 
 It must give *bit-identical* results to the general kernel (it is the same syntax
 tree with the structure as constants; no floating-point operation is reordered).
-One run compiles it (~30-60 s, once per suite: the conftest turns the on-disk caches
+One run compiles it (~25-40 s, once per suite: the conftest turns the on-disk caches
 off); the other tests check the generator without compiling.
 """
 

@@ -103,3 +103,20 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["cycle-switching", "moon"])
     assert e.value.code == 2
+
+
+@pytest.mark.parametrize("flag, expected", [([], False), (["--specialise"], True)])
+def test_cli_passes_the_specialise_setting(tmp_path, monkeypatch, flag, expected):
+    import pwlsim.studies._cycle_switching as CS
+    from pwlsim.cli import main
+
+    seen = {}
+    real = CS.run_cycle_switching
+
+    def spy(*args, specialise=False, **kw):
+        seen["specialise"] = specialise
+        return real(*args, **kw)  # (the general kernel: no compilation here)
+
+    monkeypatch.setattr(CS, "run_cycle_switching", spy)
+    assert main(["cycle-switching", "highway", "--t-end", "0.2", "--out", str(tmp_path)] + flag) == 0
+    assert seen["specialise"] is expected

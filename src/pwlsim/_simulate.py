@@ -78,8 +78,8 @@ class SimSettings:
     specialise : bool
         Run a kernel compiled for this circuit's structure (its sizes and its device
         and input tables as constants; :mod:`pwlsim.kernel._specialise`) instead of
-        the general one. Results are bit-identical; R1 of issue 7 runs ~25 % faster.
-        The first run of a structure compiles for ~1 min; the compiled code is
+        the general one. Results are bit-identical; R1 of issue 7 takes 22 % less time,
+        a drive cycle 11-18 % less. The first run of a structure compiles for 25-40 s; the compiled code is
         cached beside the configuration cache (``PWLSIM_CACHE_DIR``), so later
         processes load it. Worth it for long runs (drive cycles), not for one short
         waveform.

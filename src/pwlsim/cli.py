@@ -49,8 +49,8 @@ def _parser():
     s.add_argument("--probe", action="append", default=None, help="quantity to record, e.g. 'I(L1)' (repeatable)")
     s.add_argument("--decimation", type=int, default=None, help="record every n-th step")
     s.add_argument("--specialise", action="store_true",
-                   help="kernel compiled for this circuit's structure: bit-identical, ~20 %% faster, ~1 min "
-                        "to compile the first time (cached)")
+                   help="kernel compiled for this circuit's structure: bit-identical, 11-22 %% less time, "
+                        "25-40 s to compile the first time (cached)")
     s.add_argument("--out", required=True, help="result file (HDF5)")
     s.add_argument("--json", action="store_true", help="print a machine-readable summary")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -79,6 +79,9 @@ def _parser():
                     help="drivetrain (default: conventional)")
     cs.add_argument("--t-end", type=_float, default=None, help="simulate only the first T seconds")
     cs.add_argument("--dt", type=_float, default=25e-6, help="kernel step [s] (default 25e-6)")
+    cs.add_argument("--specialise", action="store_true",
+                    help="kernel compiled for the drivetrain's structure: bit-identical, 11-18 %% less time, "
+                         "25-40 s to compile the first time (cached)")
     cs.add_argument("--out", default="out", help="output directory (default: out)")
     cs.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
     cs.add_argument("--json", action="store_true", help="print the JSON result")
@@ -317,7 +320,8 @@ def _cmd_cycle_switching(a):
 
     sc = load_scenario(a.scenario)
     _make_out_dir(a.out)  # the output directory first: the run takes minutes
-    res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty(), system=a.system)
+    res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty(), system=a.system,
+                              specialise=a.specialise)
     res.pop("_series")
     res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency(a.system)["eta"]
     suffix = "" if a.system == "conventional" else "_dual_inverter"

@@ -16,14 +16,15 @@ assignments (:data:`SIZES`) get literal values. Nothing else changes, and no
 floating-point operation is reordered (numba does not enable fast-math), so the
 results are bit-identical to the general kernel's (``tests/test_kernel_specialise.py``).
 
-Measured on R1 (issue 7, dt = 50 us, integrals off, 0.02 s): 27.6 M -> 21.5 M
-instructions in the kernel (callgrind), 16-17 -> 12.0-12.3 ms per 0.1 s simulated in
-process (``benchmarks/README.md``).
+Measured on R1 (issue 7, dt = 50 us, integrals off, 0.02 s; ``benchmarks/README.md``):
+26.30 M -> 20.92 M instructions in the kernel (callgrind, -20.5 %); R2 -16.9 %, R3
+-11.9 %; R1 in process 16.0-16.4 -> 12.4-12.5 ms per 0.1 s simulated; the first 60 s of
+the HWFET 11-18 % faster, both drivetrains.
 
 The generated module is keyed by the structure and by the hash of every kernel source
 (:func:`pwlsim.kernel._stamp.sources_hash`), and written to
 ``$PWLSIM_CACHE_DIR/kernels`` (default ``~/.cache/pwlsim/kernels``), where numba caches
-its compiled code beside it: the first run of a structure compiles for ~1 min, later
+its compiled code beside it: the first run of a structure compiles for 25-40 s, later
 processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off`` it goes to a directory of
 this process, compiled without numba's cache.
 """

@@ -306,7 +306,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     specialise : bool
         Run the kernel specialised to the drivetrain's structure
         (:class:`~pwlsim.SimSettings` ``specialise``): bit-identical results, compiled
-        once per structure (~1 min, cached with the configuration cache).
+        once per structure (25-40 s, cached with the configuration cache).
 
     Returns
     -------

@@ -146,3 +146,29 @@ def test_the_setting_is_checked():
         SimSettings(dt=1e-6, t_end=1e-3, specialise="yes")
     with pytest.raises(ParameterError, match="specialise"):
         simulate(_drive()[0], t_end=1e-3, dt=1e-5, settings={"specialise": 1})
+
+
+@pytest.mark.parametrize("where", ["kernels", "kernels/__pycache__"])
+def test_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch, where):
+    # a generated module, and numba's pickled cache index beside it, run as code: from a
+    # directory another user could write they would be code anyone could plant
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    (tmp_path / where).mkdir(parents=True)
+    (tmp_path / where).chmod(0o777)
+    fn = SP.specialised_kernel(_struct(n=4))
+    path = fn.py_func.__code__.co_filename
+    assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
+    assert not list((tmp_path / "kernels").glob("k_*.py"))
+
+
+def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    fn = SP.specialised_kernel(_struct(n=6))
+    path = fn.py_func.__code__.co_filename
+    with open(path, "a") as f:
+        f.write("\nraise RuntimeError('planted')\n")
+    monkeypatch.setattr(SP, "_LOADED", {})
+    fn2 = SP.specialised_kernel(_struct(n=6))  # the file differs from the text: rewritten, not run
+    assert "planted" not in open(fn2.py_func.__code__.co_filename).read()

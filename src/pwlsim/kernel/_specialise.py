@@ -25,8 +25,11 @@ The generated module is keyed by the structure and by the hash of every kernel s
 (:func:`pwlsim.kernel._stamp.sources_hash`), and written to
 ``$PWLSIM_CACHE_DIR/kernels`` (default ``~/.cache/pwlsim/kernels``), where numba caches
 its compiled code beside it: the first run of a structure compiles for 25-40 s, later
-processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off`` it goes to a directory of
-this process, compiled without numba's cache.
+processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off``, or where that directory (or
+its ``__pycache__``) is not this user's alone -- owned by another user, or writable by
+group or others: the module and numba's pickled index would be code anyone could plant --
+it goes to a private directory of this process, compiled without numba's cache. The
+module is executed from the text generated in this process, never from the file read back.
 """
 
 from __future__ import annotations
@@ -34,13 +37,14 @@ from __future__ import annotations
 import ast
 import atexit
 import hashlib
-import importlib.util
 import inspect
 import os
 import shutil
+import stat
 import sys
 import tempfile
 import threading
+import types
 
 import numpy as np
 
@@ -156,6 +160,21 @@ def generated_source(s, cache):
     return "\n".join(lines)
 
 
+def _private(path, missing_ok=False):
+    """Is ``path`` a directory of this user that no one else may write?"""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return missing_ok
+    except OSError:
+        return False
+    if not stat.S_ISDIR(st.st_mode):
+        return False
+    if hasattr(os, "getuid") and (st.st_uid != os.getuid() or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
+        return False
+    return True
+
+
 def _tmp_dir():
     if not _TMP:
         d = tempfile.mkdtemp(prefix="pwlsim-kernels-")
@@ -195,20 +214,24 @@ def specialised_kernel(struct):
         cache = d is not None
         if cache:
             try:
-                os.makedirs(d, exist_ok=True)
+                os.makedirs(d, mode=0o700, exist_ok=True)
             except OSError:
-                d, cache = _tmp_dir(), False
-        else:
+                cache = False
+            # code (and numba's pickled index beside it) is only run from a directory
+            # no one else can write, as the configuration cache never unpickles such files
+            cache = cache and _private(d) and _private(os.path.join(d, "__pycache__"), missing_ok=True)
+        if not cache:
             d = _tmp_dir()
         text = generated_source(s, cache)
         path = os.path.join(d, f"k_{key}.py")
         try:
             with open(path, encoding="utf-8") as f:
                 same = f.read() == text
-        except OSError:
+        except (OSError, ValueError):
             same = False
         if not same:
-            # written whole or not at all (a concurrent writer writes the same text)
+            # written whole or not at all (a concurrent writer writes the same text);
+            # numba's cache checks this file's time stamp, so an identical file is kept
             fd, tmp = tempfile.mkstemp(dir=d, prefix=".k_", suffix=".tmp")
             try:
                 with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -220,12 +243,14 @@ def specialised_kernel(struct):
                 except OSError:
                     pass
                 raise
+        # the module runs the text generated here (not the file read back): what is on
+        # disk only names the source for numba's cache
         name = f"pwlsim_kernel_{key}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
+        mod = types.ModuleType(name)
+        mod.__file__ = path
         sys.modules[name] = mod
         try:
-            spec.loader.exec_module(mod)
+            exec(compile(text, path, "exec"), mod.__dict__)
         except BaseException:
             sys.modules.pop(name, None)
             raise

@@ -74,6 +74,8 @@ def _crossing(m, w, phi, ta, tb, rising):
             hi = tn
         d = -m * w * math.sin(arg) - sl
         t_new = tn - fm / d
+        if abs(fm / d) < tol:
+            return t_new  # converged (before the bracket test: see pwlsim's _natural_crossing)
         if not (lo < t_new < hi):
             t_new = 0.5 * (lo + hi)
         step = tn - t_new
@@ -289,7 +291,10 @@ def main(argv=None):
     A_b, R_b = C.window_metrics(tb, yb[:, 0], ta, tw, f1)
     A_p, R_p = C.window_metrics(r.t, r[probes[0]], ta, tw, f1)
     st = r.stats
-    agrees = bool(same_t and diff < 1e-6 * float(np.max(np.abs(yp))) and nsub == st["substeps"])
+    # the same sub-steps and crossings, the events but for the initial configuration's
+    # (at most one per device: 12), and the samples within 1e-6 of the peak
+    agrees = bool(same_t and diff < 1e-6 * float(np.max(np.abs(yp))) and nsub == st["substeps"]
+                  and ncross == st["located_crossings"] and 0 <= st["events"] - nev <= 12)
     rows = []
     for tool, ws, extra in (
             ("bound (hand-written R1 kernel)", walls,

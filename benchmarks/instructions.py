@@ -1,6 +1,7 @@
 """Instruction counts of one R1 ``simulate()``: a measure the host's speed drift cannot move.
 
-    python benchmarks/instructions.py [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound] [--json OUT.json]
+    python benchmarks/instructions.py [--case R1|R2|R3] [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound]
+        [--specialise] [--json OUT.json]
 
 Runs R1 under ``valgrind --tool=callgrind`` with collection switched on only around one
 ``simulate()`` (after a warm-up run in the same process, so the numba cache load and the
@@ -11,7 +12,10 @@ measured region (which includes the benchmark's circuit build in ``_worker._simu
 Needs valgrind (with its headers) and a C compiler; takes ~7 min for the default 0.02 s.
 Set ``PYTHONPATH`` to measure another checkout's ``src``. With ``--bound`` the measured
 region runs the hand-written R1 kernel of ``bound_r1.py`` instead (the floor a generated
-kernel could approach; integrals do not apply).
+kernel could approach; integrals do not apply). ``--case R2``/``R3``: the closed-loop
+drivetrains at the 50 kW point (integrals on, dt as given; use ``--dt 25e-6 --t-end 0.05``).
+``--specialise``: ``settings={"specialise": True}``, compiled (and cached in a private
+``PWLSIM_CACHE_DIR``) by a run outside valgrind first.
 """
 
 import argparse
@@ -37,13 +41,34 @@ sys.path.insert(0, {here!r})
 lib = ctypes.CDLL({lib!r})
 import _worker as W
 import bound_r1 as B
-T, dt, integ, bound = {t_end!r}, {dt!r}, {integ!r}, {bound!r}
-run = (lambda t: B.run_bound(t, dt)) if bound else (lambda t: W._simulate("R1", t, dt, integrals=integ))
+T, dt, integ, bound, case, spec = {t_end!r}, {dt!r}, {integ!r}, {bound!r}, {case!r}, {spec!r}
+if case in ("R2", "R3"):
+    from pwlsim import simulate
+    from pwlsim.scenario import load_scenario
+    from pwlsim.studies import build_conventional, build_dual_inverter
+    s = (build_conventional if case == "R2" else build_dual_inverter)(load_scenario())
+    run = lambda t: simulate(s.circuit, t_end=t, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
+                             settings={{"specialise": spec}})
+elif bound:
+    run = lambda t: B.run_bound(t, dt)
+else:
+    run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=spec)
+if len(sys.argv) > 1:  # outside valgrind: compile (and cache) the specialised kernel
+    run(0.002)
+    sys.exit(0)
 run(0.002)  # warm-up: the cached kernel and the configurations
 lib.cg_start()
 run(T)
 lib.cg_stop()
 """
+
+
+def _commit():
+    try:
+        return subprocess.run(["git", "-C", HERE, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def main():
@@ -52,6 +77,8 @@ def main():
     ap.add_argument("--dt", type=float, default=5e-5)
     ap.add_argument("--integrals", action="store_true", help="with the conduction integrals (default off)")
     ap.add_argument("--bound", action="store_true", help="the hand-written R1 kernel of bound_r1.py")
+    ap.add_argument("--case", choices=("R1", "R2", "R3"), default="R1")
+    ap.add_argument("--specialise", action="store_true", help="settings specialise=True")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     for tool in ("valgrind", "callgrind_annotate", "cc"):
@@ -66,9 +93,12 @@ def main():
         script = os.path.join(d, "run.py")
         with open(script, "w") as f:
             f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals,
-                                bound=a.bound))
+                                bound=a.bound, case=a.case, spec=a.specialise))
         out = os.path.join(d, "cg.out")
         env = dict(os.environ, PWLSIM_CACHE_DIR="off")
+        if a.specialise:
+            env["PWLSIM_CACHE_DIR"] = os.path.join(d, "pwlsim-cache")
+            subprocess.run([sys.executable, script, "compile"], check=True, env=env)
         # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
         subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
                         os.path.realpath(sys.executable), script], check=True, env=env,
@@ -81,7 +111,9 @@ def main():
     total = int(re.search(r"^\s*([\d,]+) \(100\.0%\)\s+PROGRAM TOTALS", ann, re.M).group(1).replace(",", ""))
     m = re.search(r"^\s*([\d,]+) \([\d. ]+%\)\s+\S*_dispatcher\.cpp:Dispatcher_call", ann, re.M)
     kernel = int(m.group(1).replace(",", "")) if m else None
-    row = {"case": "R1", "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else "pwlsim (callgrind)", "t_end": a.t_end, "dt": a.dt, "integrals": a.integrals and not a.bound,
+    row = {"case": a.case, "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else
+           ("pwlsim, specialised (callgrind)" if a.specialise else "pwlsim (callgrind)"), "t_end": a.t_end, "dt": a.dt, "integrals": (a.integrals and not a.bound) or a.case != "R1",
+           "commit": _commit(),
            "kernel_instructions": kernel, "measured_region_instructions": total}
     text = json.dumps(row, indent=1)
     print(text)

@@ -156,7 +156,9 @@ def test_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch, where):
     monkeypatch.setattr(SP, "_LOADED", {})
     (tmp_path / where).mkdir(parents=True)
     (tmp_path / where).chmod(0o777)
-    fn = SP.specialised_kernel(_struct(n=4))
+    monkeypatch.setattr(SP, "_WARNED", set())
+    with pytest.warns(RuntimeWarning, match="not this user's alone"):
+        fn = SP.specialised_kernel(_struct(n=4))
     path = fn.py_func.__code__.co_filename
     assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
     assert not list((tmp_path / "kernels").glob("k_*.py"))
@@ -172,3 +174,34 @@ def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):
     monkeypatch.setattr(SP, "_LOADED", {})
     fn2 = SP.specialised_kernel(_struct(n=6))  # the file differs from the text: rewritten, not run
     assert "planted" not in open(fn2.py_func.__code__.co_filename).read()
+
+
+def test_a_cache_directory_that_cannot_be_written_falls_back(tmp_path, monkeypatch):
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    monkeypatch.setattr(SP, "_WARNED", set())
+    real = SP._write_once
+
+    def full(d, name, text):
+        if d.startswith(str(tmp_path)):
+            raise OSError(28, "No space left on device")
+        return real(d, name, text)
+
+    monkeypatch.setattr(SP, "_write_once", full)
+    with pytest.warns(RuntimeWarning, match="No space left"):
+        fn = SP.specialised_kernel(_struct(n=7))
+    assert fn.py_func.__code__.co_filename.startswith(SP._tmp_dir())
+
+
+def test_the_key_covers_the_generator_and_every_kernel_source(monkeypatch):
+    import pwlsim.kernel._stamp as ST
+
+    seen = []
+    real = ST.sources_hash
+    monkeypatch.setattr(ST, "sources_hash", lambda paths: seen.append(list(paths)) or real(paths))
+    monkeypatch.setattr(SP, "_SRC_HASH", [])
+    monkeypatch.setattr(SP, "_LOADED", {})
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", "off")
+    SP.specialised_kernel(_struct(n=8))
+    names = {p.replace("\\", "/").rsplit("/", 1)[-1] for p in seen[0]}
+    assert {"_kernel.py", "_blocks.py", "_propagate.py", "_specialise.py"} <= names

@@ -124,6 +124,11 @@ def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
             d = -m * w * np.sin(arg) - sl
             step = fm / d if d != 0.0 else 0.0
             t_new = tn - step
+            if d != 0.0 and abs(step) < tol:
+                # converged: tested before the bracket safeguard, which would reject a
+                # step that lands on the bracket end tn has just become and bisect away
+                # from the root (1,650 of R1's 12,000 edges took 17-22 evaluations)
+                return t_new
             if d == 0.0 or not (lo < t_new < hi):
                 t_new = 0.5 * (lo + hi)
                 step = tn - t_new

@@ -45,6 +45,7 @@ import sys
 import tempfile
 import threading
 import types
+import warnings
 
 import numpy as np
 
@@ -62,7 +63,8 @@ SIZES = {"n": "n", "m": "in_group", "nd": "dev_kind", "n_out": "n_out", "nb": "b
 _LOCK = threading.Lock()
 _LOADED = {}  # key -> run_kernel of the generated module
 _TMP = []  # this process's directory when the on-disk cache is off
-_SRC_HASH = []  # hash of the kernel sources, once per process (as the numba cache stamp)
+_SRC_HASH = []  # hash of the kernel sources and of this generator, once per process
+_WARNED = set()
 
 
 def kernel_dir():
@@ -175,6 +177,37 @@ def _private(path, missing_ok=False):
     return True
 
 
+def _write_once(d, name, text):
+    """Path of ``d/name`` holding ``text``: kept if it does (numba's cache checks the
+    file's time stamp), else written whole or not at all (a concurrent writer writes
+    the same text)."""
+    path = os.path.join(d, name)
+    try:
+        with open(path, encoding="utf-8") as f:
+            if f.read() == text:
+                return path
+    except (OSError, ValueError):
+        pass
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".k_", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def _warn_once(msg):
+    if msg not in _WARNED:
+        _WARNED.add(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=4)
+
+
 def _tmp_dir():
     if not _TMP:
         d = tempfile.mkdtemp(prefix="pwlsim-kernels-")
@@ -203,46 +236,35 @@ def specialised_kernel(struct):
 
     s = _structure(struct)
     if not _SRC_HASH:
-        _SRC_HASH.append(sources_hash(kernel_sources_memo()))
+        # the kernel's sources (callees included) and this generator's own (which numba's
+        # stamp does not cover: it has no numba function)
+        _SRC_HASH.append(sources_hash(sorted(set(kernel_sources_memo()) | {os.path.abspath(__file__)})))
     src_hash = _SRC_HASH[0]
     key = _key(s, src_hash)
     with _LOCK:
         fn = _LOADED.get(key)
         if fn is not None:
             return fn
+        path, text = None, None
         d = kernel_dir()
-        cache = d is not None
-        if cache:
+        if d is not None:
             try:
                 os.makedirs(d, mode=0o700, exist_ok=True)
-            except OSError:
-                cache = False
-            # code (and numba's pickled index beside it) is only run from a directory
-            # no one else can write, as the configuration cache never unpickles such files
-            cache = cache and _private(d) and _private(os.path.join(d, "__pycache__"), missing_ok=True)
-        if not cache:
-            d = _tmp_dir()
-        text = generated_source(s, cache)
-        path = os.path.join(d, f"k_{key}.py")
-        try:
-            with open(path, encoding="utf-8") as f:
-                same = f.read() == text
-        except (OSError, ValueError):
-            same = False
-        if not same:
-            # written whole or not at all (a concurrent writer writes the same text);
-            # numba's cache checks this file's time stamp, so an identical file is kept
-            fd, tmp = tempfile.mkstemp(dir=d, prefix=".k_", suffix=".tmp")
-            try:
-                with os.fdopen(fd, "w", encoding="utf-8") as f:
-                    f.write(text)
-                os.replace(tmp, path)
-            except BaseException:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
-                raise
+                os.makedirs(os.path.join(d, "__pycache__"), mode=0o700, exist_ok=True)  # (numba's: umask-free)
+                # code (and numba's pickled index beside it) is only run from a directory
+                # no one else can write, as the configuration cache never unpickles such files
+                if _private(d) and _private(os.path.join(d, "__pycache__")):
+                    text = generated_source(s, cache=True)
+                    path = _write_once(d, f"k_{key}.py", text)
+                else:
+                    _warn_once(f"pwlsim: {d} (or its __pycache__) is not this user's alone; specialised kernels are "
+                               "compiled in a private directory, without numba's cache")
+            except OSError as exc:
+                _warn_once(f"pwlsim: specialised kernel not cached in {d} ({exc}); compiled in a private directory")
+                path = None
+        if path is None:
+            text = generated_source(s, cache=False)
+            path = _write_once(_tmp_dir(), f"k_{key}.py", text)
         # the module runs the text generated here (not the file read back): what is on
         # disk only names the source for numba's cache
         name = f"pwlsim_kernel_{key}"

@@ -66,6 +66,40 @@ def test_bit_identical_to_the_general_kernel():
     assert g.energy == s.energy
 
 
+def test_bit_identical_on_the_general_path_with_substep_records_and_no_integrals():
+    # another structure: fast_path off, record_substeps on, integrals off (empty tables)
+    def run(spec):
+        c, ctl, x0 = _drive()
+        return simulate(c, t_end=2e-3, dt=10e-6, controls=ctl, x0=x0, probes=["I(M.La)", "V(p)"],
+                        settings={"specialise": spec, "fast_path": False, "record_substeps": True,
+                                  "integrals": False})
+
+    run(False)
+    s, g = run(True), run(False)
+    assert len(g.t) > 400 and len(g.integral_names) == 0
+    for a, b in ((g.t, s.t), (g.signals, s.signals), (g.events, s.events), (g.final_state, s.final_state)):
+        assert np.array_equal(a, b)
+
+
+def test_bit_identical_on_a_drive_cycle_with_speed_driven_sources():
+    # the closed-loop conventional drivetrain: speed-driven back-EMF sources (the kernel
+    # rewrites their frequencies), FOC, boost and profile blocks, the event sink
+    from pwlsim.scenario import load_scenario
+    from pwlsim.studies._cycle_switching import run_cycle_switching
+
+    sc = load_scenario()
+    run_cycle_switching(sc, "highway", dt=25e-6, t_end=0.3)  # (fills the configuration cache, as above)
+    s = run_cycle_switching(sc, "highway", dt=25e-6, t_end=0.3, specialise=True)
+    g = run_cycle_switching(sc, "highway", dt=25e-6, t_end=0.3)
+    for k in ("eta_eq19", "energy_J", "tracking", "events", "energy_audit_relative_residual"):
+        assert g[k] == s[k], k
+    assert {a: b for a, b in g["stats"].items() if a != "wall_time_s"} == \
+        {a: b for a, b in s["stats"].items() if a != "wall_time_s"}
+    assert g["stats"]["events"] > 1000
+    for a, b in zip(g["_series"].values(), s["_series"].values()):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
 def _struct(**over):
     s = dict(dev_kind=np.array([1, 2, 1, 2]), dev_gate=np.array([0, -1, 1, -1]), in_group=np.array([0, 0, 1]),
              in_kind=np.array([0, 1, 2]), in_signal=np.zeros(3, np.int64), rec_rows=np.arange(2),

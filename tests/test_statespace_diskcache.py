@@ -270,3 +270,22 @@ def test_a_failed_run_keeps_what_it_built(cache):
     with pytest.raises(SimulationError):
         simulate(c, t_end=1e-3, dt=1e-5, controls=ctl)
     assert len(_files(cache)) == 1
+
+
+def test_cli_cache_shows_and_clears_the_specialised_kernels(cache, capsys, monkeypatch):
+    import json
+
+    from pwlsim.cli import main
+    from pwlsim.kernel import _specialise as SP
+
+    monkeypatch.setattr(SP, "_LOADED", {})
+    kd = cache.parent / "kernels"
+    (kd / "__pycache__").mkdir(parents=True)
+    (kd / "k_0123.py").write_text("x = 1\n")
+    (kd / "__pycache__" / "k_0123.run_kernel-1.py311.nbi").write_bytes(b"\0" * 10)
+    assert main(["cache", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)["kernels"]
+    assert info["directory"] == str(kd) and info["files"] == 2 and info["bytes"] == 16
+    assert main(["cache", "--clear", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["kernels"]["removed"] == 2
+    assert not list(kd.rglob("k_*"))

@@ -172,12 +172,30 @@ def _cmd_cache(a):
             except OSError as exc:
                 raise PwlsimError(f"configuration cache: cannot remove {f} ({exc.strerror})") from None
     info = {"directory": d, "enabled": d is not None, "models": len(files), "bytes": size, "removed": removed}
+    # the specialised kernels beside it (settings specialise): generated modules and numba's cache of them
+    kd = None if d is None else os.path.join(os.path.dirname(d), "kernels")
+    kfiles = []
+    if kd is not None and os.path.isdir(kd):
+        for root, _dirs, names in os.walk(kd):
+            kfiles += [os.path.join(root, f) for f in names if f.startswith("k_")]
+    ksize = sum(os.path.getsize(f) for f in kfiles)
+    kremoved = 0
+    if a.clear:
+        for f in kfiles:
+            try:
+                os.remove(f)
+                kremoved += 1
+            except OSError as exc:
+                raise PwlsimError(f"kernel cache: cannot remove {f} ({exc.strerror})") from None
+    info["kernels"] = {"directory": kd, "files": len(kfiles), "bytes": ksize, "removed": kremoved}
     if a.json:
         print(_json(info))
     elif d is None:
         print("configuration cache: off (PWLSIM_CACHE_DIR)")
     else:
         print(f"configuration cache: {d}: {len(files)} models, {size / 1e6:.1f} MB" + (f"; removed {removed}" if a.clear else ""))
+        print(f"specialised kernels: {kd}: {len(kfiles)} files, {ksize / 1e6:.1f} MB"
+              + (f"; removed {kremoved}" if a.clear else ""))
     return 0
 
 

@@ -298,3 +298,55 @@ def test_fast_path_matches_general_path_in_closed_loop(case, t_end, tol):
         np.testing.assert_array_equal(fast.events[:, 1:3], slow.events[:, 1:3])
     for r in (fast, slow):
         assert abs(r.energy["relative_residual"]) < 1e-9
+
+
+@pytest.mark.parametrize("fast_path", [False, True])
+@pytest.mark.parametrize("R, L, repeated", [
+    (45e-3, 0.838e-3, True),  # R1's winding: eig returns -R/L twice, bit-equal
+    (0.3, 1.2e-3, False),  # eig returns -R/L twice, one ulp apart
+])
+def test_general_substep_with_repeated_and_zero_eigenvalues_matches_closed_form(fast_path, R, L, repeated):
+    # Pins the general sub-step's eigen-coefficients (computed once per distinct
+    # eigenvalue, no exponential for lam = 0, input responses only for driven modes)
+    # against a closed form we did not derive from the kernel. A symmetric star RL
+    # load with a floating star has the eigenvalue -R/L twice and the constrained
+    # direction (lam = 0) once; whether the two computed eigenvalues are bit-equal
+    # (the copy) or an ulp apart (recomputed) depends on R and L, so both are run.
+    # The three sources are unbalanced, carry a DC offset (zero sequence: drives no
+    # current) and use two frequencies, so two input groups with omega != 0 and one
+    # with omega = 0 drive the modes. With equal R
+    # and L the star sits at the mean of the sources, and each current is that of
+    # a series RL driven by v_k - mean(v): phasor steady state + e^{-t R/L}
+    # transient from zero. dt = 7.3 us divides none of the periods, so with
+    # fast_path=False every step is a general sub-step of the same length and
+    # with fast_path=True the first one builds the full-step matrices.
+    src = [(100.0, 50.0, 0.2, 5.0), (80.0, 50.0, -1.9, 5.0), (60.0, 170.0, 0.7, 5.0)]
+    c = Circuit("star")
+    for ph, (amp, f, phase, dc) in zip("abc", src):
+        c.add(VoltageSource("V" + ph, ph, "0", value=dc, waveform="sine", amplitude=amp,
+                            frequency=f, phase=phase))
+        c.add(Resistor("R" + ph, ph, ph + "m", R=R)).add(Inductor("L" + ph, ph + "m", "n", L=L))
+    # the premise: which of the kernel's branches (copy or recompute) this case takes
+    lam = StateSpaceModel(c.compile(), probes=["I(La)", "I(Lb)", "I(Lc)"]).build(0).lam
+    assert lam[2] == 0.0 and abs(lam[0] - (-R / L)) <= 1e-12 * R / L and abs(lam[1] - (-R / L)) <= 1e-12 * R / L
+    assert (lam[0] == lam[1]) == repeated
+    r = simulate(c, t_end=25e-3, dt=7.3e-6, probes=["I(La)", "I(Lb)", "I(Lc)"],
+                 settings={"fast_path": fast_path})
+    t = r.t
+    # v_k - mean(v) as a list of (complex amplitude, omega) per phase (the DC cancels)
+    comps = []
+    for k in range(3):
+        terms = []
+        for j, (amp, f, phase, _dc) in enumerate(src):
+            wgt = (1.0 if j == k else 0.0) - 1.0 / 3.0
+            # amp sin(w t + phase) = Re(amp e^{j(phase - pi/2)} e^{j w t})
+            terms.append((wgt * amp * np.exp(1j * (phase - 0.5 * np.pi)), 2 * np.pi * f))
+        comps.append(terms)
+    scale = 0.0
+    for k, p in enumerate(("I(La)", "I(Lb)", "I(Lc)")):
+        i_ss = sum((Uc / (R + 1j * w * L) * np.exp(1j * w * t)).real for Uc, w in comps[k])
+        i_ss0 = sum((Uc / (R + 1j * w * L)).real for Uc, w in comps[k])
+        ref = i_ss - i_ss0 * np.exp(-t * R / L)
+        scale = max(scale, np.abs(ref).max())
+        assert np.abs(r[p] - ref).max() <= 1e-11 * np.abs(ref).max(), p
+    assert scale > 100.0  # the currents are not trivially small

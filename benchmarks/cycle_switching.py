@@ -1,11 +1,13 @@
 """R4 of issue 7: a whole EPA cycle at switching level, closed loop, either drivetrain;
 prints one JSON row (wall time, peak RSS, eq. (19) efficiency beside the analytic tier).
 
-    python benchmarks/cycle_switching.py highway [--system dual_inverter] [--t-end S] [--dt 25e-6] [--specialise]
-        [--json OUT.json]
+    python benchmarks/cycle_switching.py highway [--system dual_inverter] [--t-end S] [--dt 25e-6]
+        [--specialise | --no-specialise] [--json OUT.json]
 
 ``--specialise``: the kernel specialised to the drivetrain's structure; its compilation
-falls into the warm-up call (``warm_up_call_s``), not into ``wall_s``.
+falls into the warm-up call (``warm_up_call_s``), not into ``wall_s``. Default: the
+library's (specialised from ``AUTO_SPECIALISE_T_END`` = 600 s of simulated time on, so
+for whole cycles); the row's ``settings.specialise`` says which kernel ran.
 """
 
 import os
@@ -21,7 +23,7 @@ import time
 
 from pwlsim.scenario import load_scenario
 from pwlsim.studies import run_cycle
-from pwlsim.studies._cycle_switching import run_cycle_switching
+from pwlsim.studies._cycle_switching import AUTO_SPECIALISE_T_END, cycle_references, run_cycle_switching
 
 from _worker import task_yardstick  # the host's speed before and after (see _worker.py)
 
@@ -34,9 +36,15 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--no-pulse-inhibit", action="store_true", help="keep switching at standstill")
     ap.add_argument("--system", choices=["conventional", "dual_inverter"], default="conventional")
-    ap.add_argument("--specialise", action="store_true", help="kernel specialised to the circuit's structure")
+    sp = ap.add_mutually_exclusive_group()
+    sp.add_argument("--specialise", dest="specialise", action="store_true", help="kernel specialised to the circuit's structure")
+    sp.add_argument("--no-specialise", dest="specialise", action="store_false", help="the general kernel")
+    ap.set_defaults(specialise=None)
     a = ap.parse_args()
     sc = load_scenario()
+    if a.specialise is None:  # the library's default, resolved here so that the warm-up compiles the same kernel
+        t_run = a.t_end if a.t_end is not None else float(cycle_references(sc, a.cycle)[1][-1])
+        a.specialise = t_run >= AUTO_SPECIALISE_T_END
     yard = [task_yardstick({"when": "before"})]
     t0 = time.perf_counter()
     run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=0.2, system=a.system,

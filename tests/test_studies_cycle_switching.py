@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pwlsim import PwlsimError
+from pwlsim import PwlsimError, ScenarioError
 from pwlsim.scenario import load_scenario
 from pwlsim.studies._cycle_switching import cycle_references, run_cycle_switching
 
@@ -105,7 +105,7 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     assert e.value.code == 2
 
 
-@pytest.mark.parametrize("flag, expected", [([], False), (["--specialise"], True)])
+@pytest.mark.parametrize("flag, expected", [([], None), (["--specialise"], True), (["--no-specialise"], False)])
 def test_cli_passes_the_specialise_setting(tmp_path, monkeypatch, flag, expected):
     import pwlsim.studies._cycle_switching as CS
     from pwlsim.cli import main
@@ -113,10 +113,40 @@ def test_cli_passes_the_specialise_setting(tmp_path, monkeypatch, flag, expected
     seen = {}
     real = CS.run_cycle_switching
 
-    def spy(*args, specialise=False, **kw):
+    def spy(*args, specialise="unset", **kw):
         seen["specialise"] = specialise
         return real(*args, **kw)  # (the general kernel: no compilation here)
 
     monkeypatch.setattr(CS, "run_cycle_switching", spy)
     assert main(["cycle-switching", "highway", "--t-end", "0.2", "--out", str(tmp_path)] + flag) == 0
     assert seen["specialise"] is expected
+
+
+def test_long_runs_specialise_by_default_and_say_so(monkeypatch):
+    # specialise=None: the specialised kernel from AUTO_SPECIALISE_T_END of simulated
+    # time on (whole cycles), the general one below; an explicit choice wins. The
+    # threshold is lowered so that the rule is checked on 0.2 s; the spy runs the
+    # general kernel (no compilation here: the specialised kernel's own tests check
+    # that it gives the same results).
+    import pwlsim.studies._cycle_switching as CS
+
+    sc = load_scenario()
+    seen = []
+    real = CS.simulate
+
+    def spy(*args, settings=None, **kw):
+        seen.append(settings["specialise"])
+        return real(*args, settings=dict(settings, specialise=False), **kw)
+
+    monkeypatch.setattr(CS, "simulate", spy)
+    monkeypatch.setattr(CS, "AUTO_SPECIALISE_T_END", 0.15)
+    assert CS.run_cycle_switching(sc, "highway", t_end=0.2)["specialise"] is True
+    assert CS.run_cycle_switching(sc, "highway", t_end=0.1)["specialise"] is False
+    assert CS.run_cycle_switching(sc, "highway", t_end=0.2, specialise=False)["specialise"] is False
+    assert CS.run_cycle_switching(sc, "highway", t_end=0.1, specialise=True)["specialise"] is True
+    assert seen == [True, False, False, True]
+    with pytest.raises(ScenarioError, match="specialise must be True, False or None"):
+        CS.run_cycle_switching(sc, "highway", t_end=0.1, specialise="yes")
+    monkeypatch.undo()
+    for cycle in ("highway", "urban"):  # whole cycles qualify with the shipped threshold
+        assert cycle_references(sc, cycle)[1][-1] >= CS.AUTO_SPECIALISE_T_END

@@ -79,9 +79,13 @@ def _parser():
                     help="drivetrain (default: conventional)")
     cs.add_argument("--t-end", type=_float, default=None, help="simulate only the first T seconds")
     cs.add_argument("--dt", type=_float, default=25e-6, help="kernel step [s] (default 25e-6)")
-    cs.add_argument("--specialise", action="store_true",
+    sp = cs.add_mutually_exclusive_group()
+    sp.add_argument("--specialise", dest="specialise", action="store_true", default=None,
                     help="kernel compiled for the drivetrain's structure: bit-identical, 11-18 %% less time, "
-                         "25-40 s to compile the first time (cached)")
+                         "25-40 s to compile the first time (cached); default: on from 600 s of simulated time")
+    sp.add_argument("--no-specialise", dest="specialise", action="store_false",
+                    help="the general kernel, whatever the length")
+    cs.set_defaults(specialise=None)
     cs.add_argument("--out", default="out", help="output directory (default: out)")
     cs.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
     cs.add_argument("--json", action="store_true", help="print the JSON result")

@@ -66,6 +66,18 @@ from ._systems import _battery, _supervisor
 
 __all__ = ["run_cycle_switching", "cycle_references", "dual_plan"]
 
+AUTO_SPECIALISE_T_END = 600.0
+"""Simulated time [s] from which :func:`run_cycle_switching` runs the kernel specialised
+to the drivetrain's structure by default (``specialise=None``). Reasoning, from the
+measurements of issue 7 (benchmarks/README.md, session 9): the general kernel takes
+0.45-0.52 s of wall time per simulated second of the HWFET (347 s dual, 396 s
+conventional), the specialised one 11-18 % less (0.05-0.09 s per simulated second), and
+it compiles once per structure for 25-40 s, after which every process loads it from the
+cache in ~0.6 s. From 600 s on, a first run gains 30-56 s against that compilation
+(-10 to +31 s net) and every later run the whole 30-56 s; the whole HWFET (765 s) and
+UDDS (1369 s) qualify, the short runs of the tests and the notebooks do not. Effect on
+results: none (bit-identical, ``tests/test_kernel_specialise.py``)."""
+
 K_FW_DUAL = 25.0
 """Field-weakening integrator gain of the dual drive in the cycle run [A/(V s)]: the
 d-current it adds where braking at high speed leaves no linear split with P_fc >= 0
@@ -279,7 +291,7 @@ def _group_events(ev, cls, n_cls, t_bin, n_bins):
 
 
 def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_profile=1e3, pulse_inhibit=None,
-                        progress=False, system="conventional", specialise=False):
+                        progress=False, system="conventional", specialise=None):
     """One drivetrain over a drive cycle at switching level.
 
     Parameters
@@ -303,10 +315,12 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         ripple around zero (see ``benchmarks/README.md`` for the effect).
         Conventional drivetrain only (module docstring).
     system : {"conventional", "dual_inverter"}
-    specialise : bool
+    specialise : bool, optional
         Run the kernel specialised to the drivetrain's structure
         (:class:`~pwlsim.SimSettings` ``specialise``): bit-identical results, compiled
-        once per structure (25-40 s, cached with the configuration cache).
+        once per structure (25-40 s, cached with the configuration cache). Default
+        (None): specialised when ``t_end`` >= :data:`AUTO_SPECIALISE_T_END` (whole
+        cycles), general otherwise. The choice is returned as ``"specialise"``.
 
     Returns
     -------
@@ -326,6 +340,11 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     if n_bins < 1:
         raise ScenarioError(f"run_cycle_switching: t_end = {t_end} s is shorter than one averaging bin t_bin = {t_bin} s")
     t_end = n_bins * t_bin
+    if specialise is None:
+        specialise = t_end >= AUTO_SPECIALISE_T_END
+    elif not isinstance(specialise, (bool, np.bool_)):
+        raise ScenarioError(f"run_cycle_switching: specialise must be True, False or None, got {specialise!r}")
+    specialise = bool(specialise)
     if system == "conventional":
         c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit)
         models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}
@@ -342,7 +361,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     sink = _SwitchingEnergy(StateSpaceModel(c.compile(), []).dev_names, models, t_bin, n_bins)
     wall0 = time.perf_counter()
     r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=[], x0=x0, decimation=dec, event_sink=sink,
-                 progress=progress, settings={"buffer": 1 << 18, "specialise": bool(specialise)})
+                 progress=progress, settings={"buffer": 1 << 18, "specialise": specialise})
     wall = time.perf_counter() - wall0
     tt = r.t
     k = np.searchsorted(tt, t_bin * np.arange(n_bins + 1) - 0.5 * dt)
@@ -396,6 +415,7 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     out = {
         "cycle": cyc.name, "system": system, "t_end_s": t_end, "dt_s": dt, "t_bin_s": t_bin,
         "pulse_inhibit": bool(pulse_inhibit) and system == "conventional",
+        "specialise": specialise,
         "wall_s": wall, "sim_s_per_wall_s": t_end / wall,
         "eta_eq19": eta,
         "energy_J": {

@@ -8,6 +8,8 @@ off); the other tests check the generator without compiling.
 
 import ast
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -196,6 +198,46 @@ def test_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch, where):
     path = fn.py_func.__code__.co_filename
     assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
     assert not list((tmp_path / "kernels").glob("k_*.py"))
+
+
+@pytest.mark.parametrize("mode, used", [(0o777, False), (0o775, False), (0o1777, True), (0o755, True)])
+def test_a_directory_above_that_others_may_write_is_not_used(tmp_path, monkeypatch, mode, used):
+    # whoever may write a directory above the cache can rename the cache away and put
+    # theirs in its place after the check; a sticky directory (/tmp) forbids that
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(mode)
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(shared / "me" / "pwlsim"))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    monkeypatch.setattr(SP, "_WARNED", set())
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        fn = SP.specialised_kernel(_struct(n=8))
+    path = fn.py_func.__code__.co_filename
+    if used:
+        assert path.startswith(str(shared)) and not w
+    else:
+        assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
+        assert len(w) == 1 and "a directory above it" in str(w[0].message)
+    shared.chmod(0o755)
+
+
+def test_a_symbolic_link_through_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch):
+    # the real location is private, but the link that leads there sits where anyone may
+    # write (and repoint it)
+    (tmp_path / "private").mkdir(mode=0o700)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    (shared / "link").symlink_to(tmp_path / "private")
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(shared / "link"))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    monkeypatch.setattr(SP, "_WARNED", set())
+    with pytest.warns(RuntimeWarning, match="a directory above it"):
+        fn = SP.specialised_kernel(_struct(n=9))
+    assert fn.py_func.__code__.co_filename.startswith(SP._tmp_dir())
+    shared.chmod(0o755)
+    assert SP._ancestors_safe(str(shared / "link" / "kernels"))  # the same path once it is safe
 
 
 def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):

@@ -27,7 +27,8 @@ The generated module is keyed by the structure and by the hash of every kernel s
 its compiled code beside it: the first run of a structure compiles for 25-40 s, later
 processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off``, or where that directory (or
 its ``__pycache__``) is not this user's alone -- owned by another user, or writable by
-group or others: the module and numba's pickled index would be code anyone could plant --
+group or others, or below a directory that is (someone could rename it away and put
+theirs in its place): the module and numba's pickled index would be code anyone could plant --
 it goes to a private directory of this process, compiled without numba's cache. The
 module is executed from the text generated in this process, never from the file read back.
 """
@@ -177,6 +178,36 @@ def _private(path, missing_ok=False):
     return True
 
 
+def _ancestors_safe(path):
+    """Can no one but this user or root replace ``path`` by renaming a directory above it?
+
+    Every directory above ``path`` -- along the path as written and along its real
+    location -- must be owned by this user or root and not writable by group or others,
+    unless it is sticky (as ``/tmp``: others cannot rename what is ours there). A
+    symbolic link on the way is guarded by the directory holding it.
+    """
+    if not hasattr(os, "getuid"):
+        return True
+    uid = os.getuid()
+    for chain, look in ((os.path.abspath(path), os.lstat), (os.path.realpath(path), os.stat)):
+        p = os.path.dirname(chain)
+        while True:
+            try:
+                st = look(p)
+            except OSError:
+                return False
+            if not stat.S_ISLNK(st.st_mode):
+                if st.st_uid not in (uid, 0):
+                    return False
+                if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+                    return False
+            parent = os.path.dirname(p)
+            if parent == p:
+                break
+            p = parent
+    return True
+
+
 def _write_once(d, name, text):
     """Path of ``d/name`` holding ``text``: kept if it does (numba's cache checks the
     file's time stamp), else written whole or not at all (a concurrent writer writes
@@ -253,11 +284,12 @@ def specialised_kernel(struct):
                 os.makedirs(os.path.join(d, "__pycache__"), mode=0o700, exist_ok=True)  # (numba's: umask-free)
                 # code (and numba's pickled index beside it) is only run from a directory
                 # no one else can write, as the configuration cache never unpickles such files
-                if _private(d) and _private(os.path.join(d, "__pycache__")):
+                if _private(d) and _private(os.path.join(d, "__pycache__")) and _ancestors_safe(d):
                     text = generated_source(s, cache=True)
                     path = _write_once(d, f"k_{key}.py", text)
                 else:
-                    _warn_once(f"pwlsim: {d} (or its __pycache__) is not this user's alone; specialised kernels are "
+                    _warn_once(f"pwlsim: {d} (its __pycache__, or a directory above it) is not this user's alone; "
+                               "specialised kernels are "
                                "compiled in a private directory, without numba's cache")
             except OSError as exc:
                 _warn_once(f"pwlsim: specialised kernel not cached in {d} ({exc}); compiled in a private directory")

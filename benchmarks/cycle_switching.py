@@ -55,11 +55,11 @@ def main():
     o.pop("_series")
     yard.append(task_yardstick({"when": "after"}))
     analytic = run_cycle(sc, a.cycle).efficiency(a.system)
-    row = {"case": "R4", "tool": "pwlsim (specialised)" if a.specialise else "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
+    row = {"case": "R4", "tool": "pwlsim (specialised)" if o["specialise"] else "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
                                                          "losses": "extracted (event sink, integrals)",
                                                          "whole_cycle": a.t_end is None,
                                                          "pulse_inhibit": o["pulse_inhibit"],
-                                                         "specialise": a.specialise},
+                                                         "specialise": o["specialise"]},
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
            "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"],

@@ -317,9 +317,10 @@ def test_general_substep_with_repeated_and_zero_eigenvalues_matches_closed_form(
     # with omega = 0 drive the modes. With equal R
     # and L the star sits at the mean of the sources, and each current is that of
     # a series RL driven by v_k - mean(v): phasor steady state + e^{-t R/L}
-    # transient from zero. dt = 7.3 us divides none of the periods, so with
-    # fast_path=False every step is a general sub-step of the same length and
-    # with fast_path=True the first one builds the full-step matrices.
+    # transient from zero. With fast_path=False every step is a general sub-step;
+    # with fast_path=True the full steps use the precomputed matrices (built by
+    # _propagate.coef, which has no copy) and only the last, partial step
+    # (25 ms / 7.3 us = 3424.66 steps) is a general sub-step.
     src = [(100.0, 50.0, 0.2, 5.0), (80.0, 50.0, -1.9, 5.0), (60.0, 170.0, 0.7, 5.0)]
     c = Circuit("star")
     for ph, (amp, f, phase, dc) in zip("abc", src):

@@ -7,7 +7,7 @@ off); the other tests check the generator without compiling.
 """
 
 import ast
-
+import os
 import warnings
 
 import numpy as np
@@ -200,6 +200,20 @@ def test_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch, where):
     assert not list((tmp_path / "kernels").glob("k_*.py"))
 
 
+def _kernel_file(**kw):
+    """Where specialised_kernel put a fresh structure's module, and what it warned."""
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        fn = SP.specialised_kernel(_struct(**kw))
+    return fn.py_func.__code__.co_filename, [str(x.message) for x in w]
+
+
+def _fresh(monkeypatch, cache):
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(cache))
+    monkeypatch.setattr(SP, "_LOADED", {})
+    monkeypatch.setattr(SP, "_WARNED", set())
+
+
 @pytest.mark.parametrize("mode, used", [(0o777, False), (0o775, False), (0o1777, True), (0o755, True)])
 def test_a_directory_above_that_others_may_write_is_not_used(tmp_path, monkeypatch, mode, used):
     # whoever may write a directory above the cache can rename the cache away and put
@@ -207,37 +221,60 @@ def test_a_directory_above_that_others_may_write_is_not_used(tmp_path, monkeypat
     shared = tmp_path / "shared"
     shared.mkdir()
     shared.chmod(mode)
-    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(shared / "me" / "pwlsim"))
-    monkeypatch.setattr(SP, "_LOADED", {})
-    monkeypatch.setattr(SP, "_WARNED", set())
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always")
-        fn = SP.specialised_kernel(_struct(n=8))
-    path = fn.py_func.__code__.co_filename
+    _fresh(monkeypatch, shared / "me" / "pwlsim")
+    path, warned = _kernel_file(n=8)
     if used:
-        assert path.startswith(str(shared)) and not w
+        assert path.startswith(str(shared)) and not warned
     else:
         assert path.startswith(SP._tmp_dir()) and "cache=False" in open(path).read()
-        assert len(w) == 1 and "a directory above it" in str(w[0].message)
-    shared.chmod(0o755)
+        assert len(warned) == 1 and "a directory above it" in warned[0]
 
 
-def test_a_symbolic_link_through_a_directory_others_may_write_is_not_used(tmp_path, monkeypatch):
-    # the real location is private, but the link that leads there sits where anyone may
-    # write (and repoint it)
-    (tmp_path / "private").mkdir(mode=0o700)
+def test_symbolic_links_are_judged_by_where_they_lead(tmp_path, monkeypatch):
+    private = tmp_path / "private"
+    private.mkdir(mode=0o700)
     shared = tmp_path / "shared"
     shared.mkdir()
     shared.chmod(0o777)
-    (shared / "link").symlink_to(tmp_path / "private")
-    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(shared / "link"))
-    monkeypatch.setattr(SP, "_LOADED", {})
-    monkeypatch.setattr(SP, "_WARNED", set())
-    with pytest.warns(RuntimeWarning, match="a directory above it"):
-        fn = SP.specialised_kernel(_struct(n=9))
-    assert fn.py_func.__code__.co_filename.startswith(SP._tmp_dir())
-    shared.chmod(0o755)
-    assert SP._ancestors_safe(str(shared / "link" / "kernels"))  # the same path once it is safe
+    # a link in a directory anyone may write, into a private one: the kernel goes to the
+    # real location, so a repointed link cannot redirect it later
+    (shared / "link").symlink_to(private)
+    _fresh(monkeypatch, shared / "link")
+    path, warned = _kernel_file(n=9)
+    assert path.startswith(str(private / "kernels")) and not warned
+    # a link in a private directory, into one anyone may write: not used
+    (private / "out").symlink_to(shared)
+    _fresh(monkeypatch, private / "out" / "cache")
+    path, warned = _kernel_file(n=10)
+    assert path.startswith(SP._tmp_dir()) and "a directory above it" in warned[0]
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0, reason="needs root to give a directory away")
+def test_a_directory_above_owned_by_another_user_is_not_used(tmp_path, monkeypatch):
+    theirs = tmp_path / "theirs"
+    theirs.mkdir(mode=0o755)
+    os.chown(theirs, 12345, 12345)
+    _fresh(monkeypatch, theirs / "cache")
+    os.makedirs(theirs / "cache", mode=0o700)  # (ours, but inside theirs)
+    path, warned = _kernel_file(n=11)
+    assert path.startswith(SP._tmp_dir()) and "a directory above it" in warned[0]
+
+
+@pytest.mark.parametrize("mode, used", [(0o777, False), (0o700, True)])
+def test_numba_cache_dir_must_be_this_users_alone(tmp_path, monkeypatch, mode, used):
+    # with NUMBA_CACHE_DIR set, numba keeps the kernel's pickled index there
+    from numba.core import config
+
+    nc = tmp_path / "numba"
+    nc.mkdir()
+    nc.chmod(mode)
+    monkeypatch.setattr(config, "CACHE_DIR", str(nc))
+    _fresh(monkeypatch, tmp_path / "pwlsim")
+    path, warned = _kernel_file(n=12)
+    if used:
+        assert path.startswith(str(tmp_path / "pwlsim")) and not warned
+    else:
+        assert path.startswith(SP._tmp_dir()) and "NUMBA_CACHE_DIR" in warned[0]
 
 
 def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pwlsim import PwlsimError, ScenarioError
+from pwlsim import ParameterError, PwlsimError
 from pwlsim.scenario import load_scenario
 from pwlsim.studies._cycle_switching import cycle_references, run_cycle_switching
 
@@ -145,7 +145,7 @@ def test_long_runs_specialise_by_default_and_say_so(monkeypatch):
     assert CS.run_cycle_switching(sc, "highway", t_end=0.2, specialise=False)["specialise"] is False
     assert CS.run_cycle_switching(sc, "highway", t_end=0.1, specialise=True)["specialise"] is True
     assert seen == [True, False, False, True]
-    with pytest.raises(ScenarioError, match="specialise must be True, False or None"):
+    with pytest.raises(ParameterError, match="specialise must be True, False or None"):
         CS.run_cycle_switching(sc, "highway", t_end=0.1, specialise="yes")
     monkeypatch.undo()
     for cycle in ("highway", "urban"):  # whole cycles qualify with the shipped threshold

@@ -25,11 +25,14 @@ The generated module is keyed by the structure and by the hash of every kernel s
 (:func:`pwlsim.kernel._stamp.sources_hash`), and written to
 ``$PWLSIM_CACHE_DIR/kernels`` (default ``~/.cache/pwlsim/kernels``), where numba caches
 its compiled code beside it: the first run of a structure compiles for 25-40 s, later
-processes load it in ~0.1 s. With ``PWLSIM_CACHE_DIR=off``, or where that directory (or
-its ``__pycache__``) is not this user's alone -- owned by another user, or writable by
-group or others, or below a directory that is (someone could rename it away and put
-theirs in its place): the module and numba's pickled index would be code anyone could plant --
-it goes to a private directory of this process, compiled without numba's cache. The
+processes load it in ~0.6 s (session 9: 0.6 s against 38.7 s). With
+``PWLSIM_CACHE_DIR=off``, or where that directory (at its real location), its
+``__pycache__`` or, when set, ``NUMBA_CACHE_DIR`` (where numba then keeps its index) is
+not this user's alone -- owned by another user, or writable by group or others, or below
+a directory that is (someone could rename it away and put theirs in its place): the
+module and numba's pickled index would be code anyone could plant -- it goes to a
+private directory of this process, compiled without numba's cache. (Directories numba
+creates below ``NUMBA_CACHE_DIR`` get the process's umask.) The
 module is executed from the text generated in this process, never from the file read back.
 """
 
@@ -181,31 +184,40 @@ def _private(path, missing_ok=False):
 def _ancestors_safe(path):
     """Can no one but this user or root replace ``path`` by renaming a directory above it?
 
-    Every directory above ``path`` -- along the path as written and along its real
-    location -- must be owned by this user or root and not writable by group or others,
-    unless it is sticky (as ``/tmp``: others cannot rename what is ours there). A
-    symbolic link on the way is guarded by the directory holding it.
+    ``path`` is taken at its real location (the caller uses that resolved path, so no
+    symbolic link is followed later): every directory above it must be owned by this
+    user or root and not writable by group or others, unless it is sticky (as ``/tmp``:
+    others cannot rename what is ours there).
     """
     if not hasattr(os, "getuid"):
         return True
     uid = os.getuid()
-    for chain, look in ((os.path.abspath(path), os.lstat), (os.path.realpath(path), os.stat)):
-        p = os.path.dirname(chain)
-        while True:
-            try:
-                st = look(p)
-            except OSError:
-                return False
-            if not stat.S_ISLNK(st.st_mode):
-                if st.st_uid not in (uid, 0):
-                    return False
-                if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
-                    return False
-            parent = os.path.dirname(p)
-            if parent == p:
-                break
-            p = parent
-    return True
+    p = os.path.dirname(os.path.realpath(path))
+    while True:
+        try:
+            st = os.lstat(p)
+        except OSError:
+            return False
+        if stat.S_ISLNK(st.st_mode) or st.st_uid not in (uid, 0):
+            return False  # (a link here appeared after realpath resolved them all)
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+            return False
+        parent = os.path.dirname(p)
+        if parent == p:
+            return True
+        p = parent
+
+
+def _numba_cache_safe():
+    """With ``NUMBA_CACHE_DIR`` set, numba keeps a kernel's pickled index there instead of
+    in ``__pycache__`` beside the module: is that directory this user's alone?"""
+    from numba.core import config
+
+    root = config.CACHE_DIR
+    if not root:
+        return True
+    root = os.path.realpath(root)
+    return _private(root, missing_ok=True) and _ancestors_safe(os.path.join(root, "x"))
 
 
 def _write_once(d, name, text):
@@ -279,16 +291,19 @@ def specialised_kernel(struct):
         path, text = None, None
         d = kernel_dir()
         if d is not None:
+            d = os.path.realpath(d)  # checked and used at its real location (no link followed later)
             try:
                 os.makedirs(d, mode=0o700, exist_ok=True)
                 os.makedirs(os.path.join(d, "__pycache__"), mode=0o700, exist_ok=True)  # (numba's: umask-free)
                 # code (and numba's pickled index beside it) is only run from a directory
                 # no one else can write, as the configuration cache never unpickles such files
-                if _private(d) and _private(os.path.join(d, "__pycache__")) and _ancestors_safe(d):
+                if (_private(d) and _private(os.path.join(d, "__pycache__")) and _ancestors_safe(d)
+                        and _numba_cache_safe()):
                     text = generated_source(s, cache=True)
                     path = _write_once(d, f"k_{key}.py", text)
                 else:
-                    _warn_once(f"pwlsim: {d} (its __pycache__, or a directory above it) is not this user's alone; "
+                    _warn_once(f"pwlsim: {d} (its __pycache__, a directory above it, or NUMBA_CACHE_DIR) is not "
+                               "this user's alone; "
                                "specialised kernels are "
                                "compiled in a private directory, without numba's cache")
             except OSError as exc:

@@ -54,7 +54,7 @@ import time
 import numpy as np
 from numba import njit
 
-from .._errors import ScenarioError
+from .._errors import ParameterError, ScenarioError
 from .._simulate import simulate
 from ..circuit import Capacitor, Circuit, Diode, HalfBridge, Inductor, Resistor, ThreePhaseInverter, VoltageSource
 from ..control import FOC, BoostCurrentControl, DualInverterControl, FuelCellThevenin, SignalProfile, SpeedProfile
@@ -68,14 +68,16 @@ __all__ = ["run_cycle_switching", "cycle_references", "dual_plan"]
 
 AUTO_SPECIALISE_T_END = 600.0
 """Simulated time [s] from which :func:`run_cycle_switching` runs the kernel specialised
-to the drivetrain's structure by default (``specialise=None``). Reasoning, from the
-measurements of issue 7 (benchmarks/README.md, session 9): the general kernel takes
-0.45-0.52 s of wall time per simulated second of the HWFET (347 s dual, 396 s
-conventional), the specialised one 11-18 % less (0.05-0.09 s per simulated second), and
-it compiles once per structure for 25-40 s, after which every process loads it from the
-cache in ~0.6 s. From 600 s on, a first run gains 30-56 s against that compilation
-(-10 to +31 s net) and every later run the whole 30-56 s; the whole HWFET (765 s) and
-UDDS (1369 s) qualify, the short runs of the tests and the notebooks do not. Effect on
+to the drivetrain's structure by default (``specialise=None``; compared with the
+``t_end`` asked for, or the cycle's length). Reasoning, from issue 7's measurements
+(benchmarks/README.md): on the first 60 s of the HWFET, general and specialised
+alternating in one sitting (session 9), the specialised kernel saved 0.040-0.063 s of
+wall time per simulated second (11-18 %); it compiles once per structure for 25-40 s,
+after which a process loads it from the on-disk cache in ~0.6 s. At 600 s a first run
+therefore gains -16 to +13 s net and every later run 24-38 s; the whole HWFET (765 s)
+and UDDS (1369 s) qualify, the short runs of the tests and the notebooks do not. With
+the cache off (``PWLSIM_CACHE_DIR=off``, or a directory others may write) every run
+compiles again, and the compiler's memory shows in the process's peak RSS. Effect on
 results: none (bit-identical, ``tests/test_kernel_specialise.py``)."""
 
 K_FW_DUAL = 25.0
@@ -319,8 +321,9 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
         Run the kernel specialised to the drivetrain's structure
         (:class:`~pwlsim.SimSettings` ``specialise``): bit-identical results, compiled
         once per structure (25-40 s, cached with the configuration cache). Default
-        (None): specialised when ``t_end`` >= :data:`AUTO_SPECIALISE_T_END` (whole
-        cycles), general otherwise. The choice is returned as ``"specialise"``.
+        (None): specialised when ``t_end`` (or the cycle's length) >=
+        :data:`AUTO_SPECIALISE_T_END` (whole cycles), general otherwise. The choice is
+        returned as ``"specialise"``.
 
     Returns
     -------
@@ -334,17 +337,17 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     t_end = T_cyc if t_end is None else float(t_end)
     if not 0 < t_end <= T_cyc:
         raise ScenarioError(f"run_cycle_switching: t_end must be in (0, {T_cyc}] s, got {t_end}")
+    if specialise is None:  # (on the time asked for, before it is rounded to whole bins)
+        specialise = t_end >= AUTO_SPECIALISE_T_END
+    elif not isinstance(specialise, (bool, np.bool_)):
+        raise ParameterError(f"run_cycle_switching: specialise must be True, False or None, got {specialise!r}")
+    specialise = bool(specialise)
     dec = max(1, int(round(t_bin / dt)))
     t_bin = dec * dt
     n_bins = int(round(t_end / t_bin))
     if n_bins < 1:
         raise ScenarioError(f"run_cycle_switching: t_end = {t_end} s is shorter than one averaging bin t_bin = {t_bin} s")
     t_end = n_bins * t_bin
-    if specialise is None:
-        specialise = t_end >= AUTO_SPECIALISE_T_END
-    elif not isinstance(specialise, (bool, np.bool_)):
-        raise ScenarioError(f"run_cycle_switching: specialise must be True, False or None, got {specialise!r}")
-    specialise = bool(specialise)
     if system == "conventional":
         c, ctl, M, x0 = _build(sc, t, rpm, i_d, i_q, f_profile, pulse_inhibit)
         models = {"inv": sc.device("conventional_inverter"), "boost": sc.device("boost")}

@@ -172,6 +172,25 @@ def test_an_interrupt_after_the_kernels_last_return_is_not_lost(tmp_path):
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix", reason="POSIX signals")
+def test_a_handler_an_event_sink_installs_during_the_run_stays(tmp_path):
+    seen = []
+
+    def mine(signum, frame):
+        seen.append(signum)
+
+    def sink(events, config):
+        signal.signal(signal.SIGINT, mine)
+
+    try:
+        _run(event_sink=sink)
+        assert signal.getsignal(signal.SIGINT) is mine  # not overwritten by the run's cleanup
+        os.kill(os.getpid(), signal.SIGINT)
+        assert seen == [signal.SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def test_a_streamed_run_without_stderr(tmp_path):
     # (sys.stderr None, as under pythonw or '2>&-': the write guard must not need it)
     code = ("import sys; sys.path.insert(0, %r); sys.stderr = None\n"

@@ -351,8 +351,10 @@ class _DeferredSignals:
     the signal; :meth:`check` raises :class:`~pwlsim._errors.Interrupted` at the
     next return of the kernel, and the run cleans up as for any error. Only
     default handlers (or the CLI's, marked ``_pwlsim_raise``) are replaced, and
-    only in the main thread. After cleanup, a SIGTERM whose handler was the
-    default one is delivered again, so the process ends as it would have.
+    only in the main thread, and restored afterwards unless a callback (an event
+    sink, a progress hook) installed a handler of its own meanwhile, which then stays.
+    After cleanup, a SIGTERM whose handler was the default one is delivered again, so
+    the process ends as it would have.
     """
 
     def __init__(self):
@@ -382,7 +384,8 @@ class _DeferredSignals:
 
     def __exit__(self, exc_type, exc, tb):
         for sig, h in self.old.items():
-            signal.signal(sig, h)
+            if signal.getsignal(sig) == self._note:  # (a handler a callback installed meanwhile stays)
+                signal.signal(sig, h)
         if self.got == signal.SIGTERM and self.old.get(signal.SIGTERM) is signal.SIG_DFL:
             os.kill(os.getpid(), signal.SIGTERM)  # (default action: the process ends)
         return False

@@ -1,7 +1,7 @@
 """Instruction counts of one R1 ``simulate()``: a measure the host's speed drift cannot move.
 
     python benchmarks/instructions.py [--case R1|R2|R3] [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound]
-        [--specialise] [--json OUT.json]
+        [--specialise] [--cache-sim] [--json OUT.json]
 
 Runs R1 under ``valgrind --tool=callgrind`` with collection switched on only around one
 ``simulate()`` (after a warm-up run in the same process, so the numba cache load and the
@@ -15,7 +15,11 @@ region runs the hand-written R1 kernel of ``bound_r1.py`` instead (the floor a g
 kernel could approach; integrals do not apply). ``--case R2``/``R3``: the closed-loop
 drivetrains at the 50 kW point (integrals on, dt as given; use ``--dt 25e-6 --t-end 0.05``).
 ``--specialise``: ``settings={"specialise": True}``, compiled (and cached in a private
-``PWLSIM_CACHE_DIR``) by a run outside valgrind first.
+``PWLSIM_CACHE_DIR``) by a run outside valgrind first. ``--cache-sim``: callgrind's
+cache and branch-predictor simulation too (``--cache-sim=yes --branch-sim=yes``; the
+row then has the kernel's first-level instruction and data cache misses and its
+mispredicted conditional and indirect branches, as valgrind models them -- this host
+has no hardware counters; about twice as slow).
 """
 
 import argparse
@@ -79,6 +83,7 @@ def main():
     ap.add_argument("--bound", action="store_true", help="the hand-written R1 kernel of bound_r1.py")
     ap.add_argument("--case", choices=("R1", "R2", "R3"), default="R1")
     ap.add_argument("--specialise", action="store_true", help="settings specialise=True")
+    ap.add_argument("--cache-sim", action="store_true", help="simulate the caches and the branch predictor too")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     for tool in ("valgrind", "callgrind_annotate", "cc"):
@@ -100,7 +105,8 @@ def main():
             env["PWLSIM_CACHE_DIR"] = os.path.join(d, "pwlsim-cache")
             subprocess.run([sys.executable, script, "compile"], check=True, env=env)
         # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
-        subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}",
+        sim = ["--cache-sim=yes", "--branch-sim=yes"] if a.cache_sim else []
+        subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}", *sim,
                         os.path.realpath(sys.executable), script], check=True, env=env,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         dumps = sorted(p for p in os.listdir(d) if p.startswith("cg.out."))
@@ -108,13 +114,17 @@ def main():
             sys.exit("instructions.py: callgrind wrote no measured dump")
         ann = subprocess.run(["callgrind_annotate", "--inclusive=yes", os.path.join(d, dumps[0])], check=True,
                              capture_output=True, text=True).stdout
-    total = int(re.search(r"^\s*([\d,]+) \(100\.0%\)\s+PROGRAM TOTALS", ann, re.M).group(1).replace(",", ""))
-    m = re.search(r"^\s*([\d,]+) \([\d. ]+%\)\s+\S*_dispatcher\.cpp:Dispatcher_call", ann, re.M)
-    kernel = int(m.group(1).replace(",", "")) if m else None
+    total = int(re.search(r"^\s*([\d,]+) \(100\.0%\).*PROGRAM TOTALS", ann, re.M).group(1).replace(",", ""))
+    m = re.search(r"^(.*)\s\S*_dispatcher\.cpp:Dispatcher_call", ann, re.M)
+    cols = [int(v.replace(",", "")) for v in re.findall(r"([\d,]+) \(\s*[\d.]+%\)", m.group(1))] if m else []
+    kernel = cols[0] if cols else None
+    events = re.search(r"^Events shown:\s+(.*)$", ann, re.M).group(1).split()
     row = {"case": a.case, "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else
            ("pwlsim, specialised (callgrind)" if a.specialise else "pwlsim (callgrind)"), "t_end": a.t_end, "dt": a.dt, "integrals": (a.integrals and not a.bound) or a.case != "R1",
            "commit": _commit(),
            "kernel_instructions": kernel, "measured_region_instructions": total}
+    if a.cache_sim:
+        row["kernel_events"] = dict(zip(events, cols))  # Ir, I1mr, D1mr, Bcm (mispredicted), Bc, Bim, ...
     text = json.dumps(row, indent=1)
     print(text)
     if a.json:

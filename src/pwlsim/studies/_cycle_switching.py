@@ -71,10 +71,10 @@ AUTO_SPECIALISE_T_END = 600.0
 to the drivetrain's structure by default (``specialise=None``; compared with the
 ``t_end`` asked for, or the cycle's length). Reasoning, from issue 7's measurements
 (benchmarks/README.md): on the first 60 s of the HWFET, general and specialised
-alternating in one sitting (session 9), the specialised kernel saved 0.040-0.063 s of
-wall time per simulated second (11-18 %); it compiles once per structure for 25-40 s,
+alternating in one sitting (session 9), the specialised kernel saved 0.041-0.064 s of
+wall time per simulated second (11-18 %); it compiles once per structure for 25-41 s,
 after which a process loads it from the on-disk cache in ~0.6 s. At 600 s a first run
-therefore gains -16 to +13 s net and every later run 24-38 s; the whole HWFET (765 s)
+therefore gains -16 to +13 s net and every later run 25-38 s; the whole HWFET (765 s)
 and UDDS (1369 s) qualify, the short runs of the tests and the notebooks do not.
 Session 10 confirmed it on the whole HWFET: general beside specialised -11.3 % / -13.3 %
 (conventional / dual), conventional alone 321 -> 284 s. With

@@ -76,8 +76,9 @@ wall time per simulated second (11-18 %); it compiles once per structure for 25-
 after which a process loads it from the on-disk cache in ~0.6 s. At 600 s a first run
 therefore gains -16 to +13 s net and every later run 25-38 s; the whole HWFET (765 s)
 and UDDS (1369 s) qualify, the short runs of the tests and the notebooks do not.
-Session 10 confirmed it on the whole HWFET: general beside specialised -11.3 % / -13.3 %
-(conventional / dual), conventional alone 321 -> 284 s. With
+Session 10 confirmed it on whole cycles, general beside specialised (conventional /
+dual): HWFET -11.3 % / -13.3 %, UDDS -12.7 % / -8.8 %; conventional HWFET alone 321 ->
+284 s. With
 the cache off (``PWLSIM_CACHE_DIR=off``, or a directory others may write) every run
 compiles again, and the compiler's memory shows in the process's peak RSS. Effect on
 results: none (bit-identical, ``tests/test_kernel_specialise.py``)."""

@@ -16,7 +16,7 @@ import pytest
 from pwlsim import ParameterError, simulate
 from pwlsim._simulate import SimSettings
 from pwlsim.circuit import Capacitor, Circuit, Resistor, ThreePhaseInverter, VoltageSource
-from pwlsim.control import SPWM3
+from pwlsim.control import PWM, SPWM3
 from pwlsim.kernel import _specialise as SP
 from pwlsim.machines import PMSM, PMSMParams
 
@@ -102,6 +102,35 @@ def test_bit_identical_on_a_drive_cycle_with_speed_driven_sources():
         assert np.array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.parametrize("other, match", [
+    ({"pwm": True}, "blk_kind differs"),  # one block as before, of another kind
+    # (one probe fewer: the device rows start one row earlier)
+    ({"probes": ["I(M.La)", "I(M.Lb)", "V(p)", "V(a,b)", "I(inv.a.hi.T)"]}, "rec_rows has another length|row_dev_i"),
+    ({"settings": {"specialise": True, "fast_path": False}}, "argument fast differs"),
+    ({"x0_extra": True}, "specialised run_kernel: "),  # (a resistor more: an integral channel more too)
+])
+def test_the_specialised_kernel_refuses_another_structure(monkeypatch, other, match):
+    # its loops run to literal sizes over frozen tables without bounds checks: the
+    # arrays of another structure must stop it, not be read out of range
+    real, got = SP.specialised_kernel, []
+    monkeypatch.setattr(SP, "specialised_kernel", lambda struct: got.append(real(struct)) or got[-1])
+    _run(True)
+    monkeypatch.setattr(SP, "specialised_kernel", lambda struct: got[0])  # the kernel of _run's structure
+    c, ctl, x0 = _drive()
+    if other.get("x0_extra"):
+        c.add(Resistor("Rx", "p", "q", R=1.0))  # an RC branch: one state more
+        c.add(Capacitor("Cx", "q", "0", C=1e-6))
+        net = c.compile()
+        x0 = np.zeros(len(net.state_names()))
+    kw = dict(t_end=1e-4, dt=10e-6, x0=x0, settings={"specialise": True},
+              probes=["I(M.La)", "I(M.Lb)", "V(p)", "V(a,b)", "I(inv.a.hi.T)", "I(inv.a.lo.D)"])
+    if other.get("pwm"):
+        ctl = [PWM("inv.a.hi", 20e3, 0.5, gate_comp="inv.a.lo")]
+    kw.update({k: v for k, v in other.items() if k not in ("x0_extra", "pwm")}, controls=ctl)
+    with pytest.raises(ValueError, match=match):
+        simulate(c, **kw)
+
+
 def _struct(**over):
     s = dict(dev_kind=np.array([1, 2, 1, 2]), dev_gate=np.array([0, -1, 1, -1]), in_group=np.array([0, 0, 1]),
              in_kind=np.array([0, 1, 2]), in_signal=np.zeros(3, np.int64), rec_rows=np.arange(2),
@@ -124,7 +153,8 @@ def test_generated_source_has_the_structure_as_constants():
     names = {n.id for n in ast.walk(fn) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
     assert not names & set(SP.STRUCT_SCALARS)
     assert "_S_dev_kind" in names and "dev_kind" in names  # subscripts constant; helper arguments passed on
-    for node in ast.walk(fn):
+    n_guard = len(SP._guard(SP._structure(_struct())))  # (the guard reads the arguments it checks)
+    for node in ast.walk(ast.Module(body=fn.body[n_guard:], type_ignores=[])):
         if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name):
             assert node.value.id not in SP.STRUCT_ARRAYS
     assert "cache=True" in text and "cache=False" in SP.generated_source(SP._structure(_struct()), cache=False)
@@ -275,6 +305,31 @@ def test_numba_cache_dir_must_be_this_users_alone(tmp_path, monkeypatch, mode, u
         assert path.startswith(str(tmp_path / "pwlsim")) and not warned
     else:
         assert path.startswith(SP._tmp_dir()) and "NUMBA_CACHE_DIR" in warned[0]
+
+
+def test_numba_cache_dir_subdirectory_is_made_private_and_checked(tmp_path, monkeypatch):
+    # numba keeps a kernel's index in NUMBA_CACHE_DIR/<dir>_<sha1 of dir>, which it would
+    # make with the process's umask (group-writable under umask 002)
+    from numba.core import caching, config
+
+    nc = tmp_path / "numba"
+    nc.mkdir(mode=0o700)
+    monkeypatch.setattr(config, "CACHE_DIR", str(nc))
+    (tmp_path / "pwlsim").mkdir(mode=0o700)
+    _fresh(monkeypatch, tmp_path / "pwlsim")
+    old = os.umask(0o002)
+    try:
+        path, warned = _kernel_file(n=13)
+    finally:
+        os.umask(old)
+    assert path.startswith(str(tmp_path / "pwlsim")) and not warned
+    sub = nc / caching._CacheLocator.get_suitable_cache_subpath(path)
+    assert sub.is_dir() and sub.stat().st_mode & 0o777 == 0o700
+    # one that others may write already (made before): not used
+    sub.chmod(0o770)
+    _fresh(monkeypatch, tmp_path / "pwlsim")
+    path, warned = _kernel_file(n=14)
+    assert path.startswith(SP._tmp_dir()) and "NUMBA_CACHE_DIR" in warned[0]
 
 
 def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):

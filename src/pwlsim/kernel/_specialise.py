@@ -31,9 +31,14 @@ processes load it in ~0.6 s (session 9: 0.6 s against 38.7 s). With
 not this user's alone -- owned by another user, or writable by group or others, or below
 a directory that is (someone could rename it away and put theirs in its place): the
 module and numba's pickled index would be code anyone could plant -- it goes to a
-private directory of this process, compiled without numba's cache. (Directories numba
-creates below ``NUMBA_CACHE_DIR`` get the process's umask.) The
+private directory of this process, compiled without numba's cache. (The subdirectory
+numba keeps a kernel's index in below ``NUMBA_CACHE_DIR`` is made here, private, and
+checked too.) The
 module is executed from the text generated in this process, never from the file read back.
+
+The generated kernel checks, at each call, that the arguments it replaces by constants
+are those it was compiled for (:func:`_guard`): called with another circuit's arrays it
+raises a ``ValueError`` instead of reading out of range.
 """
 
 from __future__ import annotations
@@ -98,6 +103,32 @@ def _key(s, src_hash):
     return h.hexdigest()[:24]
 
 
+def _guard(s):
+    """Statements that stop the generated kernel when it is called with another structure.
+
+    Its loops run to the literal sizes over the frozen tables, and numba does not check
+    bounds: arrays of another circuit would be read and written out of range. The
+    arguments it replaces are therefore compared with what it froze (sizes, every table
+    entry, the integer settings) -- a few hundred integer comparisons per call, which
+    returns after thousands of sub-steps -- and a mismatch raises a ValueError naming the
+    argument.
+    """
+    src = []
+    for k in STRUCT_SCALARS:
+        src += [f"if _arg_{k} != {s[k]}:",
+                f"    raise ValueError('specialised run_kernel: argument {k} differs from the structure compiled')"]
+    for k in STRUCT_ARRAYS:
+        src += [f"if {k}.shape[0] != {len(s[k])}:",
+                f"    raise ValueError('specialised run_kernel: argument {k} has another length than compiled')",
+                f"for _guard_i in range({len(s[k])}):",
+                f"    if {k}[_guard_i] != _S_{k}[_guard_i]:",
+                f"        raise ValueError('specialised run_kernel: argument {k} differs from the structure compiled')"]
+    checks = [f"x.shape[0] != {s['n']}", f"c_sn.shape[1] != {s['n_out']}", f"omega.shape[0] != {s['ngrp']}"]
+    src += [f"if {' or '.join(checks)}:",
+            "    raise ValueError('specialised run_kernel: x, c_sn or omega has the size of another structure')"]
+    return ast.parse("\n".join(src)).body
+
+
 def generated_source(s, cache):
     """Source of the module holding run_kernel specialised to structure ``s``."""
     from . import _kernel
@@ -144,7 +175,7 @@ def generated_source(s, cache):
                 raise RuntimeError(f"run_kernel assigns to its parameter {node.id}: cannot specialise it")
             return node
 
-    fn.body = [_Subst().visit(node) for node in fn.body]
+    fn.body = _guard(s) + [_Subst().visit(node) for node in fn.body]
     for dec in fn.decorator_list:
         if isinstance(dec, ast.Call):
             for kw in dec.keywords:
@@ -208,16 +239,29 @@ def _ancestors_safe(path):
         p = parent
 
 
-def _numba_cache_safe():
-    """With ``NUMBA_CACHE_DIR`` set, numba keeps a kernel's pickled index there instead of
-    in ``__pycache__`` beside the module: is that directory this user's alone?"""
-    from numba.core import config
+def _numba_cache_safe(py_file):
+    """With ``NUMBA_CACHE_DIR`` set, numba keeps the pickled index of ``py_file``'s kernel
+    in a subdirectory there instead of in ``__pycache__`` beside the module: are that
+    directory and the subdirectory this user's alone?
+
+    The subdirectory (numba's own name for it) is made here, mode 0o700, before numba
+    would make it with the process's umask.
+    """
+    from numba.core import caching, config
 
     root = config.CACHE_DIR
     if not root:
         return True
     root = os.path.realpath(root)
-    return _private(root, missing_ok=True) and _ancestors_safe(os.path.join(root, "x"))
+    os.makedirs(root, mode=0o700, exist_ok=True)
+    if not (_private(root) and _ancestors_safe(os.path.join(root, "x"))):
+        return False
+    sub = os.path.join(root, caching._CacheLocator.get_suitable_cache_subpath(py_file))
+    try:
+        os.mkdir(sub, 0o700)
+    except FileExistsError:
+        pass
+    return _private(sub)
 
 
 def _write_once(d, name, text):
@@ -298,7 +342,7 @@ def specialised_kernel(struct):
                 # code (and numba's pickled index beside it) is only run from a directory
                 # no one else can write, as the configuration cache never unpickles such files
                 if (_private(d) and _private(os.path.join(d, "__pycache__")) and _ancestors_safe(d)
-                        and _numba_cache_safe()):
+                        and _numba_cache_safe(os.path.join(d, f"k_{key}.py"))):
                     text = generated_source(s, cache=True)
                     path = _write_once(d, f"k_{key}.py", text)
                 else:

@@ -200,3 +200,47 @@ def test_a_streamed_run_without_stderr(tmp_path):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
     assert load_result(tmp_path / "r.h5").stats["steps"] == 1000
+
+
+_FULL_DISK = r"""
+import os, signal, sys, threading, resource
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # (the limit then gives EFBIG, as a full disk gives ENOSPC)
+from pwlsim import ResultFileError, simulate
+from pwlsim._paths import bundled_file
+from pwlsim.circuit import load_circuit
+
+cf = load_circuit(bundled_file("buck.toml"))
+resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+caught = []
+
+def work():
+    try:
+        simulate(cf.circuit, t_end=5e-3, dt=1e-6, controls=cf.controls, out=sys.argv[1], keep=False)
+    except ResultFileError as exc:
+        caught.append(str(exc))
+
+if sys.argv[2] == "thread":
+    th = threading.Thread(target=work)
+    th.start()
+    th.join()
+else:
+    work()
+print(caught)
+sys.exit(3)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX resource limits; glibc's on_exit")
+@pytest.mark.parametrize("where", ["main", "thread"])
+def test_a_full_disk_in_a_script_is_one_error_and_a_clean_exit(tmp_path, where):
+    # A library caller that catches the error: h5py printed ~55 lines of tracebacks (in a
+    # worker thread: the stderr muting is the main thread's) and the process crashed in
+    # HDF5's exit handler (status 139) after the script had ended
+    out = tmp_path / "r.h5"
+    p = subprocess.run([sys.executable, "-c", _FULL_DISK, str(out), where], capture_output=True, text=True,
+                       timeout=300, env={**os.environ, "PWLSIM_CACHE_DIR": "off"})
+    assert p.returncode == 3, (p.returncode, p.stderr[-2000:])
+    assert p.stderr == "", p.stderr[-2000:]
+    (msg,) = eval(p.stdout)
+    assert msg.startswith(f"cannot write '{out}'") and "File too large" in msg
+    assert os.listdir(tmp_path) == []

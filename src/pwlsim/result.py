@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,96 @@ __all__ = ["Result", "ResultWriter", "EVENT_COLUMNS", "load_result"]
 
 EVENT_COLUMNS = ("t", "device", "kind", "i_before", "i_after", "v_before", "v_after")
 FORMAT = "pwlsim-result-1"
+
+
+_HOOK_LOCK = threading.Lock()
+_MUTED = {}  # temporary file -> [reports naming it dropped, the first one's text] (during a write, or ever after a failed one)
+
+
+def _mute(path):
+    """Drop h5py's reports about ``path`` (from any thread) until :func:`_unmute_path`.
+
+    After a failed write h5py reports each object it cannot release from its
+    deallocator -- in the write itself, as the exception unwinds, and later -- as a
+    traceback through ``sys.excepthook`` and an "Exception ignored" through
+    ``sys.unraisablehook``, every one naming the file. In the main thread the guarded
+    write also mutes stderr's descriptor (:meth:`ResultWriter._guarded`); a worker
+    thread cannot (the descriptor is the process's), so these hooks, installed once,
+    drop the reports that name a muted file and pass everything else on to the hooks
+    they replaced. Returns the count of reports dropped so far.
+    """
+    import sys
+
+    with _HOOK_LOCK:
+        _MUTED.setdefault(path, [0, ""])
+        if getattr(sys.excepthook, "_pwlsim", False):
+            return _MUTED[path][0]
+        prev_exc, prev_unr = sys.excepthook, sys.unraisablehook
+
+        def ours(exc):
+            try:
+                if not isinstance(exc, (RuntimeError, OSError)):
+                    return False
+                text = str(exc)
+                for p in tuple(_MUTED):
+                    if f"'{p}'" in text:
+                        rec = _MUTED.get(p)
+                        if rec is not None:
+                            rec[0] += 1
+                            rec[1] = rec[1] or text
+                        return True
+            except Exception:  # pragma: no cover - (in the interpreter's teardown)
+                pass
+            return False
+
+        def excepthook(typ, value, tb):
+            if not ours(value):
+                prev_exc(typ, value, tb)
+
+        def unraisablehook(u):
+            if not ours(u.exc_value):
+                prev_unr(u)
+
+        excepthook._pwlsim = unraisablehook._pwlsim = True
+        sys.excepthook, sys.unraisablehook = excepthook, unraisablehook
+        return _MUTED[path][0]
+
+
+_EXIT_GUARD = []
+
+
+def _skip_hdf5_exit_handler():
+    """End the process, once Python has finalised, without HDF5's exit handler.
+
+    After a failed write HDF5 keeps objects it could not close; its exit handler
+    (``H5_term_library``, registered with the C library's ``atexit`` when h5py loads
+    HDF5) closes them again and crashes (a segmentation fault in ``H5FO_top_decr``:
+    exit status 139 after a script had caught the :class:`ResultFileError`). The C exit
+    handlers run in reverse order of registration, so one registered now runs before
+    HDF5's: glibc's ``on_exit`` passes it the exit status, and it is ``_exit`` itself,
+    which ends the process with that status (Python has flushed its streams by then).
+    Only where ``on_exit`` exists (glibc); elsewhere nothing changes.
+    """
+    with _HOOK_LOCK:
+        if _EXIT_GUARD:
+            return
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None)
+            on_exit, exit_now = libc.on_exit, libc._exit
+        except (OSError, AttributeError):  # pragma: no cover - not glibc
+            _EXIT_GUARD.append(None)
+            return
+        on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        on_exit.restype = ctypes.c_int
+        addr = ctypes.cast(exit_now, ctypes.c_void_p).value
+        _EXIT_GUARD.append(addr if on_exit(addr, None) == 0 else None)
+
+
+def _unmute_path(path):
+    with _HOOK_LOCK:
+        _MUTED.pop(path, None)
 
 
 @dataclass
@@ -168,7 +259,10 @@ class ResultWriter:
         write (they print nothing otherwise), anything else is shown after it. After a
         failure stderr stays muted until :meth:`abort`, and
         the error is marked so that the CLI ends the process without the interpreter's
-        teardown.
+        teardown. In every thread, h5py's reports that name this file are dropped during
+        the write (and for good after a failure; they mark the write as failed, see
+        :func:`_mute`), and after a failure the process ends without HDF5's crashing exit
+        handler (:func:`_skip_hdf5_exit_handler`).
         """
         import sys
         import tempfile
@@ -192,8 +286,14 @@ class ResultWriter:
                 held = saved = None
         failed = None
         text = ""
+        dropped = _mute(self.tmp)
         try:
             fn()
+            rec = _MUTED.get(self.tmp, [0, ""])
+            if rec[0] > dropped:
+                # h5py reported an object it could not release: the write failed
+                m = re.search(r"error message = '([^']*)'", rec[1])
+                raise RuntimeError(f"file write failed: {m.group(1) if m else 'HDF5 could not release an object'}")
             if held is not None and os.fstat(held.fileno()).st_size > 0:
                 held.seek(0)
                 text = held.read().decode(errors="replace")
@@ -214,7 +314,10 @@ class ResultWriter:
                     os.dup2(saved, 2)
                     os.close(saved)
                 held.close()
-        if failed is not None:
+        if failed is None:
+            _unmute_path(self.tmp)
+        else:  # (its reports stay dropped: the file is broken)
+            _skip_hdf5_exit_handler()
             err = ResultFileError(f"cannot write {self.path!r}: {' '.join(str(failed).split())[:160]}")
             err.hdf5_broken = True
             raise err from None

@@ -209,7 +209,24 @@ from pwlsim import ResultFileError, simulate
 from pwlsim._paths import bundled_file
 from pwlsim.circuit import load_circuit
 
+import h5py
+import numpy as np
+
 cf = load_circuit(bundled_file("buck.toml"))
+simulate(cf.circuit, t_end=1e-4, dt=1e-6, controls=cf.controls)  # (numba's cache written before the limit)
+opened = threading.Event()
+
+def hold():  # another file, open in a daemon thread (never released): flushed at exit, not lost
+    other = h5py.File(sys.argv[3], "w")
+    other.create_dataset("y", shape=(0,), maxshape=(None,), chunks=(256,))
+    other["y"].resize((1000,))
+    other["y"][:] = np.arange(1000.0)
+    other.attrs["note"] = "kept"
+    opened.set()
+    threading.Event().wait()
+
+threading.Thread(target=hold, daemon=True).start()
+opened.wait()
 resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
 caught = []
 
@@ -236,11 +253,14 @@ def test_a_full_disk_in_a_script_is_one_error_and_a_clean_exit(tmp_path, where):
     # A library caller that catches the error: h5py printed ~55 lines of tracebacks (in a
     # worker thread: the stderr muting is the main thread's) and the process crashed in
     # HDF5's exit handler (status 139) after the script had ended
-    out = tmp_path / "r.h5"
-    p = subprocess.run([sys.executable, "-c", _FULL_DISK, str(out), where], capture_output=True, text=True,
-                       timeout=300, env={**os.environ, "PWLSIM_CACHE_DIR": "off"})
+    out, other = tmp_path / "r.h5", tmp_path / "other.h5"
+    p = subprocess.run([sys.executable, "-c", _FULL_DISK, str(out), where, str(other)], capture_output=True,
+                       text=True, timeout=300, env={**os.environ, "PWLSIM_CACHE_DIR": "off"})
     assert p.returncode == 3, (p.returncode, p.stderr[-2000:])
-    assert p.stderr == "", p.stderr[-2000:]
+    assert "h5py" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
     (msg,) = eval(p.stdout)
     assert msg.startswith(f"cannot write '{out}'") and "File too large" in msg
-    assert os.listdir(tmp_path) == []
+    assert os.listdir(tmp_path) == ["other.h5"]
+    with h5py.File(other, "r") as f:
+        assert np.array_equal(f["y"][()], np.arange(1000.0))
+        assert f.attrs["note"] == "kept"

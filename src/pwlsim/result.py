@@ -14,7 +14,7 @@ A :class:`Result` holds raw arrays and offers convenient views:
 * ``stats``: steps, sub-steps, events, configurations, consistency iterations,
   wall time; ``energy``: the energy audit; ``meta``: circuit, parameters, version.
 
-Files are written atomically: everything goes to ``NAME.tmp-PID`` and is renamed
+Files are written atomically: everything goes to ``NAME.tmp-PID-N`` and is renamed
 to ``NAME`` only once complete, so an interrupted run never leaves a partial file
 under the final name. Datasets are chunked and gzip-compressed; long runs
 append chunk by chunk (:class:`ResultWriter`), so memory stays flat.
@@ -22,6 +22,7 @@ append chunk by chunk (:class:`ResultWriter`), so memory stays flat.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -38,8 +39,40 @@ EVENT_COLUMNS = ("t", "device", "kind", "i_before", "i_after", "v_before", "v_af
 FORMAT = "pwlsim-result-1"
 
 
-_HOOK_LOCK = threading.Lock()
-_MUTED = {}  # temporary file -> [reports naming it dropped, the first one's text] (during a write, or ever after a failed one)
+_HOOK_LOCK = threading.RLock()  # (re-entrant: a collection inside it may run a deallocator's report)
+_MUTED = {}  # temporary file -> [h5py reports naming it dropped, the first one's text]
+_SEQ = itertools.count(1)  # writers made in this process (their temporary names)
+
+
+def _h5py_report(exc, tb):
+    """[count, text] of the muted file an h5py deallocator's report names, else None."""
+    from ._errors import PwlsimError
+
+    try:
+        if isinstance(exc, PwlsimError) or not isinstance(exc, (RuntimeError, OSError)):
+            return None
+        if tb is not None:
+            while tb.tb_next is not None:
+                tb = tb.tb_next
+            f = tb.tb_frame.f_code.co_filename
+            if "h5py" not in f or not f.endswith(".pyx"):
+                return None
+        text = str(exc)
+        for p in tuple(_MUTED):
+            if f"'{p}'" in text:
+                return _MUTED.get(p)
+    except Exception:  # pragma: no cover - (in the interpreter's teardown)
+        pass
+    return None
+
+
+def _count(rec, exc):
+    if rec is not None:
+        with _HOOK_LOCK:
+            rec[0] += 1
+            rec[1] = rec[1] or str(exc)
+        return True
+    return False
 
 
 def _mute(path):
@@ -47,51 +80,63 @@ def _mute(path):
 
     After a failed write h5py reports each object it cannot release from its
     deallocator -- in the write itself, as the exception unwinds, and later -- as a
-    traceback through ``sys.excepthook`` and an "Exception ignored" through
-    ``sys.unraisablehook``, every one naming the file. In the main thread the guarded
-    write also mutes stderr's descriptor (:meth:`ResultWriter._guarded`); a worker
-    thread cannot (the descriptor is the process's), so these hooks, installed once,
-    drop the reports that name a muted file and pass everything else on to the hooks
-    they replaced. Returns the count of reports dropped so far.
+    traceback through ``sys.excepthook`` (innermost frame in h5py's ``.pyx`` code) and an
+    "Exception ignored in h5py..." through ``sys.unraisablehook``, every one naming the
+    file. In the main thread the guarded write also mutes stderr's descriptor
+    (:meth:`ResultWriter._guarded`); a worker thread cannot (the descriptor is the
+    process's), so these hooks drop exactly those reports for a muted file and pass
+    everything else (never a pwlsim error) on to the hooks they replaced. Each hook is
+    installed when a write starts, unless it is ours already. Returns the count of
+    reports dropped so far.
     """
     import sys
 
     with _HOOK_LOCK:
         _MUTED.setdefault(path, [0, ""])
-        if getattr(sys.excepthook, "_pwlsim", False):
-            return _MUTED[path][0]
-        prev_exc, prev_unr = sys.excepthook, sys.unraisablehook
+        if not getattr(sys.excepthook, "_pwlsim", False):
+            prev_exc = sys.excepthook
 
-        def ours(exc):
-            try:
-                if not isinstance(exc, (RuntimeError, OSError)):
-                    return False
-                text = str(exc)
-                for p in tuple(_MUTED):
-                    if f"'{p}'" in text:
-                        rec = _MUTED.get(p)
-                        if rec is not None:
-                            rec[0] += 1
-                            rec[1] = rec[1] or text
-                        return True
-            except Exception:  # pragma: no cover - (in the interpreter's teardown)
-                pass
-            return False
+            def excepthook(typ, value, tb):
+                if not _count(_h5py_report(value, tb), value):
+                    prev_exc(typ, value, tb)
 
-        def excepthook(typ, value, tb):
-            if not ours(value):
-                prev_exc(typ, value, tb)
+            excepthook._pwlsim = True
+            sys.excepthook = excepthook
+        if not getattr(sys.unraisablehook, "_pwlsim", False):
+            prev_unr = sys.unraisablehook
 
-        def unraisablehook(u):
-            if not ours(u.exc_value):
-                prev_unr(u)
+            def unraisablehook(u):
+                if "h5py" not in str(u.object) or not _count(_h5py_report(u.exc_value, None), u.exc_value):
+                    prev_unr(u)
 
-        excepthook._pwlsim = unraisablehook._pwlsim = True
-        sys.excepthook, sys.unraisablehook = excepthook, unraisablehook
+            unraisablehook._pwlsim = True
+            sys.unraisablehook = unraisablehook
         return _MUTED[path][0]
 
 
+def _unmute_path(path):
+    with _HOOK_LOCK:
+        _MUTED.pop(path, None)
+
+
 _EXIT_GUARD = []
+_BROKEN_IDS = set()  # HDF5 identifiers of the files whose write failed
+
+
+def _flush_other_hdf5_files():
+    """Flush every HDF5 file still open in this process but the broken ones (at exit,
+    where HDF5's own exit handler, which would close them, is skipped)."""
+    try:
+        import h5py
+
+        for fid in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE):
+            try:
+                if fid.id not in _BROKEN_IDS:  # (a broken file's name or flush would crash)
+                    h5py.h5f.flush(fid)
+            except Exception:  # (a file that cannot be flushed: as HDF5's handler would fare)
+                pass
+    except Exception:  # pragma: no cover
+        pass
 
 
 def _skip_hdf5_exit_handler():
@@ -103,29 +148,38 @@ def _skip_hdf5_exit_handler():
     exit status 139 after a script had caught the :class:`ResultFileError`). The C exit
     handlers run in reverse order of registration, so one registered now runs before
     HDF5's: glibc's ``on_exit`` passes it the exit status, and it is ``_exit`` itself,
-    which ends the process with that status (Python has flushed its streams by then).
-    Only where ``on_exit`` exists (glibc); elsewhere nothing changes.
+    which ends the process with that status. What the skipped handlers would have done
+    is done first, in a Python ``atexit`` handler: every other open HDF5 file is flushed
+    (HDF5's handler would have closed them) and C's stdio buffers are flushed (Python
+    flushes its own streams). Other C libraries' exit handlers registered before this
+    one do not run. Linux (glibc) only; elsewhere nothing changes.
     """
+    import sys
+
     with _HOOK_LOCK:
-        if _EXIT_GUARD:
+        if _EXIT_GUARD or not sys.platform.startswith("linux"):
             return
+        _EXIT_GUARD.append(None)
         try:
+            import atexit
             import ctypes
 
             libc = ctypes.CDLL(None)
-            on_exit, exit_now = libc.on_exit, libc._exit
-        except (OSError, AttributeError):  # pragma: no cover - not glibc
-            _EXIT_GUARD.append(None)
+            on_exit, exit_now, fflush = libc.on_exit, libc._exit, libc.fflush
+            fflush.argtypes = [ctypes.c_void_p]
+            on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            on_exit.restype = ctypes.c_int
+            addr = ctypes.cast(exit_now, ctypes.c_void_p).value
+        except Exception:  # pragma: no cover - not glibc
             return
-        on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        on_exit.restype = ctypes.c_int
-        addr = ctypes.cast(exit_now, ctypes.c_void_p).value
-        _EXIT_GUARD.append(addr if on_exit(addr, None) == 0 else None)
 
+        def before_exit():
+            _flush_other_hdf5_files()
+            fflush(None)
 
-def _unmute_path(path):
-    with _HOOK_LOCK:
-        _MUTED.pop(path, None)
+        if on_exit(addr, None) == 0:
+            atexit.register(before_exit)
+            _EXIT_GUARD[0] = addr
 
 
 @dataclass
@@ -198,7 +252,8 @@ class ResultWriter:
 
     def __init__(self, path, signal_names, integral_names, device_names, meta):
         self.path = os.fspath(path)
-        self.tmp = f"{self.path}.tmp-{os.getpid()}"
+        # (one name per writer: a retry's reports are not the broken file's)
+        self.tmp = f"{self.path}.tmp-{os.getpid()}-{next(_SEQ)}"
         d = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(d):
             raise ResultFileError(f"output directory {d!r} does not exist")
@@ -289,7 +344,7 @@ class ResultWriter:
         dropped = _mute(self.tmp)
         try:
             fn()
-            rec = _MUTED.get(self.tmp, [0, ""])
+            rec = _MUTED.get(self.tmp) or [0, ""]
             if rec[0] > dropped:
                 # h5py reported an object it could not release: the write failed
                 m = re.search(r"error message = '([^']*)'", rec[1])
@@ -304,6 +359,8 @@ class ResultWriter:
         except (OSError, RuntimeError) as exc:  # HDF5's and h5py's write errors
             failed = exc
         finally:
+            if failed is None:
+                _unmute_path(self.tmp)  # (also when another exception, an interrupt, ends it)
             if saved is not None:
                 if failed is not None:
                     self._saved_fd = saved  # stderr muted until abort()
@@ -314,9 +371,11 @@ class ResultWriter:
                     os.dup2(saved, 2)
                     os.close(saved)
                 held.close()
-        if failed is None:
-            _unmute_path(self.tmp)
-        else:  # (its reports stay dropped: the file is broken)
+        if failed is not None:  # (its reports stay dropped: the file is broken)
+            try:
+                _BROKEN_IDS.add(self.f.id.id)
+            except Exception:  # pragma: no cover
+                pass
             _skip_hdf5_exit_handler()
             err = ResultFileError(f"cannot write {self.path!r}: {' '.join(str(failed).split())[:160]}")
             err.hdf5_broken = True

@@ -144,7 +144,7 @@ def test_generated_source_has_the_structure_as_constants():
     text = SP.generated_source(SP._structure(_struct()), cache=True)
     compile(text, "generated", "exec")  # valid Python
     tree = ast.parse(text)
-    fn = [n for n in tree.body if isinstance(n, ast.FunctionDef)][0]
+    fn = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "run_kernel"][0]
     assigns = {n.targets[0].id: n.value.value for n in fn.body
                if isinstance(n, ast.Assign) and isinstance(n.targets[0], ast.Name) and isinstance(n.value, ast.Constant)}
     assert {k: assigns[k] for k in SP.SIZES} == dict(n=2, m=3, nd=4, n_out=10, nb=1, ngrp=2, ni=2, nrec=2)
@@ -319,17 +319,46 @@ def test_numba_cache_dir_subdirectory_is_made_private_and_checked(tmp_path, monk
     _fresh(monkeypatch, tmp_path / "pwlsim")
     old = os.umask(0o002)
     try:
-        path, warned = _kernel_file(n=13)
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            fn = SP.specialised_kernel(_struct(n=13))
     finally:
         os.umask(old)
-    assert path.startswith(str(tmp_path / "pwlsim")) and not warned
+    path = fn.py_func.__code__.co_filename
+    assert path.startswith(str(tmp_path / "pwlsim")) and not w
     sub = nc / caching._CacheLocator.get_suitable_cache_subpath(path)
+    assert fn._cache._cache_path == str(sub)  # where numba itself will keep the index
     assert sub.is_dir() and sub.stat().st_mode & 0o777 == 0o700
     # one that others may write already (made before): not used
     sub.chmod(0o770)
     _fresh(monkeypatch, tmp_path / "pwlsim")
     path, warned = _kernel_file(n=14)
     assert path.startswith(SP._tmp_dir()) and "NUMBA_CACHE_DIR" in warned[0]
+
+
+def test_numba_cache_dir_given_through_a_link_others_could_repoint_is_not_used(tmp_path, monkeypatch):
+    # numba opens NUMBA_CACHE_DIR as given: a link in a directory anyone may write could
+    # be repointed after the check, though where it leads now is private
+    from numba.core import config
+
+    private = tmp_path / "private"
+    private.mkdir(mode=0o700)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    (shared / "nc").symlink_to(private)
+    monkeypatch.setattr(config, "CACHE_DIR", str(shared / "nc"))
+    (tmp_path / "pwlsim").mkdir(mode=0o700)
+    _fresh(monkeypatch, tmp_path / "pwlsim")
+    path, warned = _kernel_file(n=15)
+    assert path.startswith(SP._tmp_dir()) and "NUMBA_CACHE_DIR" in warned[0]
+    # the same link in a private directory: used
+    (private / "nc2").mkdir(mode=0o700)
+    (tmp_path / "pwlsim" / "link").symlink_to(private / "nc2")
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "pwlsim" / "link"))
+    _fresh(monkeypatch, tmp_path / "pwlsim")
+    path, warned = _kernel_file(n=16)
+    assert path.startswith(str(tmp_path / "pwlsim")) and not warned
 
 
 def test_the_module_runs_the_generated_text_not_the_file(tmp_path, monkeypatch):

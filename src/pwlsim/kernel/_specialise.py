@@ -103,30 +103,41 @@ def _key(s, src_hash):
     return h.hexdigest()[:24]
 
 
-def _guard(s):
-    """Statements that stop the generated kernel when it is called with another structure.
+def _guard_source(s, cache):
+    """Source of ``_check_structure``, which stops the generated kernel when it is called
+    with another structure.
 
-    Its loops run to the literal sizes over the frozen tables, and numba does not check
-    bounds: arrays of another circuit would be read and written out of range. The
-    arguments it replaces are therefore compared with what it froze (sizes, every table
-    entry, the integer settings) -- a few hundred integer comparisons per call, which
+    The kernel's loops run to the literal sizes over the frozen tables, and numba does
+    not check bounds: arrays of another circuit would be read and written out of range.
+    So the arguments it replaces are compared with what it froze (every table entry, the
+    integer settings, the sizes) -- a few hundred integer comparisons per call, which
     returns after thousands of sub-steps -- and a mismatch raises a ValueError naming the
-    argument.
+    argument. A function of its own, called once at the kernel's entry: written into the
+    kernel's body, the same checks cost 1.7 % more instructions in its loop (R1,
+    callgrind), the compiler treating the whole function differently.
     """
-    src = []
+    args = ["x", "c_sn", "omega"] + list(STRUCT_ARRAYS) + [f"_arg_{k}" for k in STRUCT_SCALARS]
+    src = [f"@njit(cache={bool(cache)}, _nrt=False)", f"def _check_structure({', '.join(args)}):"]
     for k in STRUCT_SCALARS:
-        src += [f"if _arg_{k} != {s[k]}:",
-                f"    raise ValueError('specialised run_kernel: argument {k} differs from the structure compiled')"]
-    for k in STRUCT_ARRAYS:
-        src += [f"if {k}.shape[0] != {len(s[k])}:",
-                f"    raise ValueError('specialised run_kernel: argument {k} has another length than compiled')",
-                f"for _guard_i in range({len(s[k])}):",
-                f"    if {k}[_guard_i] != _S_{k}[_guard_i]:",
+        src += [f"    if _arg_{k} != {s[k]}:",
                 f"        raise ValueError('specialised run_kernel: argument {k} differs from the structure compiled')"]
+    for k in STRUCT_ARRAYS:
+        src += [f"    if {k}.shape[0] != {len(s[k])}:",
+                f"        raise ValueError('specialised run_kernel: argument {k} has another length than compiled')",
+                f"    for i in range({len(s[k])}):",
+                f"        if {k}[i] != _S_{k}[i]:",
+                f"            raise ValueError('specialised run_kernel: argument {k} differs from the structure compiled')"]
     checks = [f"x.shape[0] != {s['n']}", f"c_sn.shape[1] != {s['n_out']}", f"omega.shape[0] != {s['ngrp']}"]
-    src += [f"if {' or '.join(checks)}:",
-            "    raise ValueError('specialised run_kernel: x, c_sn or omega has the size of another structure')"]
-    return ast.parse("\n".join(src)).body
+    src += [f"    if {' or '.join(checks)}:",
+            "        raise ValueError('specialised run_kernel: x, c_sn or omega has the size of another structure')",
+            "    return 0"]
+    return "\n".join(src), args
+
+
+def _guard(s):
+    """The kernel's first statement: the call of ``_check_structure`` (:func:`_guard_source`)."""
+    _, args = _guard_source(s, False)
+    return ast.parse(f"_check_structure({', '.join(args)})").body
 
 
 def generated_source(s, cache):
@@ -193,7 +204,7 @@ def generated_source(s, cache):
     ]
     for k in STRUCT_ARRAYS:
         lines.append(f"_S_{k} = np.array({list(s[k])!r}, dtype=np.int64)")
-    lines += ["", "", ast.unparse(fn), ""]
+    lines += ["", "", _guard_source(s, cache)[0], "", "", ast.unparse(fn), ""]
     return "\n".join(lines)
 
 
@@ -249,13 +260,20 @@ def _numba_cache_safe(py_file):
     """
     from numba.core import caching, config
 
-    root = config.CACHE_DIR
-    if not root:
+    given = config.CACHE_DIR
+    if not given:
         return True
-    root = os.path.realpath(root)
+    root = os.path.realpath(given)
     os.makedirs(root, mode=0o700, exist_ok=True)
     if not (_private(root) and _ancestors_safe(os.path.join(root, "x"))):
         return False
+    # numba opens the path as given, not resolved: a symbolic link on it must lie in a
+    # directory no one else can write (or it could be repointed after this check)
+    p = os.path.abspath(given)
+    while os.path.dirname(p) != p:
+        if os.path.islink(p) and not _ancestors_safe(os.path.join(os.path.realpath(os.path.dirname(p)), "x")):
+            return False
+        p = os.path.dirname(p)
     sub = os.path.join(root, caching._CacheLocator.get_suitable_cache_subpath(py_file))
     try:
         os.mkdir(sub, 0o700)

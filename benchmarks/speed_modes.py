@@ -10,7 +10,7 @@ minimum, 10/25/50/75/90th percentiles and maximum [ms], and a 12-bin histogram.
 
 Why (session 11): the benchmark's rows are medians of 3 runs in a fresh process, and
 the same code on this host gave per-process results 2.2x apart. Run back to back, the
-walls are bimodal: a fast mode and a mode 1.6-2.0x slower, switching within seconds and
+walls are bimodal: a fast mode and a mode 1.6-2.1x slower, switching within seconds and
 within one process -- a property of the host (two vCPUs on one core of a shared
 machine), not of the code. A median of 3 lands in either mode; an A/B comparison is
 only fair where both sides saw the same mode (alternating pairs, or the fast mode's

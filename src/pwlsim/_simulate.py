@@ -185,6 +185,14 @@ class _ConfigCache:
         self.zc = np.zeros((cap, n + m), np.int64)
         n_rows = len({row for kind, row, _col, _name in self.ch if kind != 3})
         self.IC = np.zeros((cap, n + m, max(n_rows, 1)))
+        # the complementarity check's rows, packed (fast path): the quantity the
+        # consistency iteration checks of device d in this configuration (its current
+        # if it conducts, its voltage if it blocks; zero for ideal switches) is
+        # sum_jj KC[i, jj, d] z_kc[i, jj] over the kn[i] columns kc with any nonzero
+        # coefficient, evaluated for all devices at once (loops over d that vectorise)
+        self.kn = np.zeros(cap, np.int64)
+        self.kc = np.zeros((cap, n + m), np.int64)
+        self.KC = np.zeros((cap, n + m, max(nd, 1)))
         self.f_ok = np.zeros(cap, np.int64)
         self.f_h = np.zeros(cap)
         self.f_om = np.zeros((cap, ngrp))
@@ -199,6 +207,7 @@ class _ConfigCache:
         return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
                 self.Ku,
                 self.cand, self.nw, self.w, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
+                self.kn, self.kc, self.KC,
                 self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
 
     def add(self, mask):
@@ -250,6 +259,19 @@ class _ConfigCache:
         self.zc[i, : len(cols)] = cols
         self.IC[i, :, :] = 0.0
         self.IC[i, :, : len(rows)] = M.T
+        ss = self.ss
+        Mk = np.zeros((ss.nd, cfg.C.shape[1] + cfg.D.shape[1]))
+        for d in range(ss.nd):
+            if ss.dev_kind[d] == DEV_SW:
+                continue
+            r = (ss.row_dev_i if (mask >> d) & 1 else ss.row_dev_v) + d
+            Mk[d, : cfg.C.shape[1]] = cfg.C[r]
+            Mk[d, cfg.C.shape[1]:] = cfg.D[r]
+        kcols = np.flatnonzero(np.any(Mk != 0.0, axis=0))
+        self.kn[i] = len(kcols)
+        self.kc[i, : len(kcols)] = kcols
+        self.KC[i, :, :] = 0.0
+        self.KC[i, : len(kcols), : ss.nd] = Mk[:, kcols].T
 
     def _make_lists(self, mask, cfg):
         ss = self.ss

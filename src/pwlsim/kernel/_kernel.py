@@ -252,7 +252,7 @@ def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     Returns (float, complex, int) lengths of the 1-D arrays ``wf``, ``wc``, ``wi``;
     the complex 3-D ``wg`` has shape (3, max(n, ngrp), max(n, ngrp)).
     """
-    nf = 5 * m + 4 * n + n_out + ngrp + 3 * ni + nbus
+    nf = 5 * m + 4 * n + n_out + ngrp + 3 * ni + nbus + nd
     nc = 5 * m + 4 * ngrp + 3 * n
     nw = max(max_iter + 1, 1)
     k = max(n, ngrp, 1)
@@ -277,7 +277,7 @@ def run_kernel(
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
     hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_sn, c_si, c_sv, c_P, c_Kx, c_Ku, c_cand,
-    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, f_ok, f_h, f_om, f_Phi, f_Gam,
+    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
     # settings
@@ -330,6 +330,9 @@ def run_kernel(
     Ym = wf[o:o + ni]
     o += ni
     Y1 = wf[o:o + ni]
+    o += ni
+    # the checked quantities of all devices (fast path's complementarity check)
+    Q = wf[o:o + nd]
     o = 0
     U = wc[o:o + m]
     o += m
@@ -559,17 +562,27 @@ def run_kernel(
                         xt[j] += c_P[ci, j, l] * x[l]
                 worst = 0.0
                 wdev = -1
+                if fast == 1:
+                    # every device's checked quantity at once, from the packed rows (the
+                    # nonzero terms of the sparse rows in the same order: the same values)
+                    for d in range(nd):
+                        Q[d] = 0.0
+                    for jj in range(c_kn[ci]):
+                        j = c_kc[ci, jj]
+                        zj = xt[j] if j < n else u0[j - n]
+                        for d in range(nd):
+                            Q[d] += c_KC[ci, jj, d] * zj
                 for d in range(nd):
                     if dev_kind[d] == DEV_SW:
                         continue
                     if (mask >> d) & 1:
-                        i_d = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, xt, u0)
+                        i_d = Q[d] if fast == 1 else _row(c_sn, c_si, c_sv, ci, row_dev_i + d, xt, u0)
                         if i_d < -i_tol:
                             newmask &= ~(1 << d)
                             if -i_d > worst:
                                 worst, wdev = -i_d, d
                     elif _device_allowed(dev_kind, dev_gate, gate, d):
-                        v_d = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, xt, u0) - dev_vf[d]
+                        v_d = (Q[d] if fast == 1 else _row(c_sn, c_si, c_sv, ci, row_dev_v + d, xt, u0)) - dev_vf[d]
                         if v_d > v_tol:
                             newmask |= 1 << d
                             if v_d > worst:

@@ -514,12 +514,15 @@ def test_several_crossings_in_one_step_are_taken_in_order(dt):
 
 
 @settings(max_examples=300)
-@given(mask=st.integers(min_value=-(2**63), max_value=2**63 - 1), hs=st.sampled_from([1, 7, 4096, 16384, 2**20]))
+@given(mask=st.integers(min_value=-(2**63), max_value=2**63 - 1), hs=st.sampled_from([1, 2, 4096, 16384, 2**20]))
 def test_python_and_numba_configuration_slots_agree(mask, hs):
     """The Python owner of the configuration table inserts where the kernel looks."""
     from pwlsim.kernel._kernel import config_hash, config_slot
 
     assert config_slot(mask, hs) == int(config_hash(np.int64(mask), hs))
+    # a table of a power of two slots: the mask is the remainder of the mixed mask
+    m = int(mask)
+    assert 0 <= config_slot(mask, hs) == (m ^ (m >> 12) ^ (m >> 24) ^ (m >> 36) ^ (m >> 48)) % hs < hs
 
 
 # ------------------------------------------------------------ blocks and the signal bus

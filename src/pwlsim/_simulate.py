@@ -143,7 +143,7 @@ class _ConfigCache:
         self.count = 0
         self.masks = []
         self.data = []
-        self.hs = 4096
+        self.hs = 4096  # a power of two, as config_hash needs (the rehash multiplies it by 4)
         self.hkeys = np.full(self.hs, -1, np.int64)
         self.hvals = np.full(self.hs, -1, np.int64)
         self.ch = _integral_channels(ss)
@@ -302,7 +302,7 @@ class _ConfigCache:
     def _insert(self, mask, i):
         h = config_slot(mask, self.hs)
         while self.hkeys[h] != -1:
-            h = (h + 1) % self.hs
+            h = (h + 1) & (self.hs - 1)
         self.hkeys[h] = mask
         self.hvals[h] = i
 

@@ -112,8 +112,10 @@ DEV_SW, DEV_T, DEV_D = 0, 1, 2
 
 @njit(cache=True, _nrt=False)
 def config_hash(mask, hs):
-    """Slot of a configuration mask in a table of size hs (same in Python and numba)."""
-    return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) % hs
+    """Slot of a configuration mask in a table of size hs, a power of two (same in
+    Python and numba; a mask, not a division: the kernel looks up a configuration at
+    every iteration)."""
+    return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) & (hs - 1)
 
 
 def config_slot(mask, hs):
@@ -122,7 +124,7 @@ def config_slot(mask, hs):
     Calling the numba function from Python would load a second compiled entry point
     from numba's cache at every process start (~10 ms of a warm start)."""
     mask = int(mask)
-    return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) % int(hs)
+    return (mask ^ (mask >> 12) ^ (mask >> 24) ^ (mask >> 36) ^ (mask >> 48)) & (int(hs) - 1)
 
 
 @njit(cache=True, _nrt=False)
@@ -134,7 +136,7 @@ def _lookup(hkeys, hvals, mask):
             return hvals[h]
         if hkeys[h] == -1:
             return -1
-        h = (h + 1) % hs
+        h = (h + 1) & (hs - 1)
     return -1
 
 
@@ -459,7 +461,7 @@ def run_kernel(
                         break
                     if hkeys[hh] == -1:
                         break
-                    hh = (hh + 1) % hs_tab
+                    hh = (hh + 1) & (hs_tab - 1)
                 if ci < 0:
                     ist[I_MASK] = mask
                     ist[I_NEED] = mask
@@ -558,10 +560,15 @@ def run_kernel(
                     mask = newmask
                     continue
                 # complementarity: currents of conducting, voltages of blocking devices
-                for j in range(n):
-                    xt[j] = 0.0
-                    for l in range(n):
-                        xt[j] += c_P[ci, j, l] * x[l]
+                if fast == 1 and c_flags[ci, 1] == 0:
+                    # unconstrained: P is the identity
+                    for j in range(n):
+                        xt[j] = x[j]
+                else:
+                    for j in range(n):
+                        xt[j] = 0.0
+                        for l in range(n):
+                            xt[j] += c_P[ci, j, l] * x[l]
                 worst = 0.0
                 wdev = -1
                 if fast == 1:
@@ -634,7 +641,7 @@ def run_kernel(
                             break
                         if hkeys[hh] == -1:
                             break
-                        hh = (hh + 1) % hs_tab
+                        hh = (hh + 1) & (hs_tab - 1)
                     ci_conv = ci
                 cb = ci_before
                 if cb < 0:
@@ -645,13 +652,15 @@ def run_kernel(
                             break
                         if hkeys[hh] == -1:
                             break
-                        hh = (hh + 1) % hs_tab
+                        hh = (hh + 1) & (hs_tab - 1)
                 for k in range(m):
                     xb_u[k] = xub[n + k]
                 for j in range(n):
                     x2[j] = xub[j]
                 cbi = max(cb, 0)
                 for d in range(nd):
+                    if (changed >> d) == 0:
+                        break  # (no changed device above d)
                     if (changed >> d) & 1:
                         e = ist[I_EV_N]
                         ev[e, EV_T] = t
@@ -693,7 +702,7 @@ def run_kernel(
                     break
                 if hkeys[hh] == -1:
                     break
-                hh = (hh + 1) % hs_tab
+                hh = (hh + 1) & (hs_tab - 1)
             ci_mask = ist[I_MASK]
             if ci < 0:  # pragma: no cover - the iteration guarantees it
                 ci_mask = -1

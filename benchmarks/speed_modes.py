@@ -1,9 +1,13 @@
 """How steady is this host? One case run back to back in one process, its kernel walls.
 
-    python benchmarks/speed_modes.py [--case R1|R2] [--seconds 8] [--processes 3] [--json OUT.json]
+    python benchmarks/speed_modes.py [--case R1|R2|R3] [--seconds 8] [--processes 3] [--specialise]
+        [--json OUT.json]
 
-R1: 0.025 s at dt = 1 us (integrals on); R2: the conventional drivetrain, 0.05 s at
-25 us, closed loop with loss integrals. Each of ``--processes`` fresh processes runs the
+R1: 0.025 s at dt = 1 us (integrals on); R2 / R3: the conventional / dual-inverter
+drivetrain, 0.05 s at 25 us, closed loop with loss integrals (``--specialise``: with
+``settings={"specialise": True}``, compiled before the first timed run). Set
+``PYTHONPATH`` to time another checkout's ``src``; alternate two checkouts' processes
+for an A/B comparison. Each of ``--processes`` fresh processes runs the
 case for ``--seconds`` of wall time after two warm-up runs and records every run's
 kernel wall (``stats["wall_time_s"]``). Prints JSON, one row per process: the count,
 minimum, 10/25/50/75/90th percentiles and maximum [ms], and a 12-bin histogram.
@@ -31,18 +35,21 @@ import json, os, sys, time
 os.environ.setdefault("PWLSIM_CACHE_DIR", "off")
 sys.path.insert(0, {here!r})
 import numpy as np
-case, seconds = {case!r}, {seconds!r}
+case, seconds, spec = {case!r}, {seconds!r}, {spec!r}
 if case == "R1":
     import _worker as W
-    run = lambda: W._simulate("R1", 0.025, 1e-6)[0]
+    run = lambda: W._simulate("R1", 0.025, 1e-6, specialise=spec)[0]
     what = "R1, 0.025 s at dt = 1 us, integrals on"
 else:
     from pwlsim import simulate
     from pwlsim.scenario import load_scenario
-    from pwlsim.studies import build_conventional
-    s = build_conventional(load_scenario())
-    run = lambda: simulate(s.circuit, t_end=0.05, dt=25e-6, controls=s.controls, probes=[s.v_phase_probe])
-    what = "R2 (conventional, closed loop, loss integrals), 0.05 s at dt = 25 us"
+    from pwlsim.studies import build_conventional, build_dual_inverter
+    s = (build_conventional if case == "R2" else build_dual_inverter)(load_scenario())
+    run = lambda: simulate(s.circuit, t_end=0.05, dt=25e-6, controls=s.controls, probes=[s.v_phase_probe],
+                           settings={{"specialise": spec}})
+    what = case + (" (conventional" if case == "R2" else " (dual inverter") + ", closed loop, loss integrals), 0.05 s at dt = 25 us"
+what += ", specialised" if spec else ""
+import pwlsim
 run(); run()
 ks = []
 t0 = time.time()
@@ -51,7 +58,7 @@ while time.time() - t0 < seconds:
 ks = np.array(ks)
 h, e = np.histogram(ks, bins=12)
 p = np.percentile(ks, [10, 25, 50, 75, 90])
-print("@@ROW@@ " + json.dumps({{"case": case, "what": what, "runs": len(ks), "min_ms": ks.min(),
+print("@@ROW@@ " + json.dumps({{"case": case, "what": what, "src": os.path.dirname(os.path.dirname(pwlsim.__file__)), "runs": len(ks), "min_ms": ks.min(),
       "p10_ms": p[0], "p25_ms": p[1], "median_ms": p[2], "p75_ms": p[3], "p90_ms": p[4], "max_ms": ks.max(),
       "histogram_ms": [[round(float(a), 2), int(n)] for a, n in zip(e[:-1], h)]}}))
 """
@@ -59,7 +66,8 @@ print("@@ROW@@ " + json.dumps({{"case": case, "what": what, "runs": len(ks), "mi
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--case", choices=("R1", "R2"), default="R1")
+    ap.add_argument("--case", choices=("R1", "R2", "R3"), default="R1")
+    ap.add_argument("--specialise", action="store_true")
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--processes", type=int, default=3)
     ap.add_argument("--json", default=None)
@@ -67,7 +75,7 @@ def main():
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     rows = []
     for _ in range(a.processes):
-        p = subprocess.run([sys.executable, "-c", _CHILD.format(here=HERE, case=a.case, seconds=a.seconds)],
+        p = subprocess.run([sys.executable, "-c", _CHILD.format(here=HERE, case=a.case, seconds=a.seconds, spec=a.specialise)],
                            capture_output=True, text=True, env=env, timeout=600)
         line = [x for x in p.stdout.splitlines() if x.startswith("@@ROW@@ ")]
         if p.returncode != 0 or not line:

@@ -31,7 +31,13 @@ Fast paths (``fast = 1``; ``fast = 0`` is the general path everywhere, the
 reference of the tests): per configuration only the devices whose checked
 quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
-values are the last sub-step's end values, an instant where no gate and no
+values are the last sub-step's end values, the complementarity check evaluates
+every device's checked quantity at once from rows packed over the configuration's
+nonzero columns (``c_KC``; the same values as the sparse rows), a general sub-step
+takes ``W U`` per input group from weights cached in the configuration's tables
+(``c_WS``, ``c_WC``: valid for one generation ``I_INGEN`` of the input amplitudes,
+new at every call and every amplitude change and unique in the process; only
+bus-driven inputs are weighted at every sub-step), an instant where no gate and no
 bus signal changes skips the consistency iteration, and so does one where only
 gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate

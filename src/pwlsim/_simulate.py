@@ -268,13 +268,11 @@ class _ConfigCache:
         self.IC[i, :, :] = 0.0
         self.IC[i, :, : len(rows)] = M.T
         ss = self.ss
-        Mk = np.zeros((ss.nd, cfg.C.shape[1] + cfg.D.shape[1]))
-        for d in range(ss.nd):
-            if ss.dev_kind[d] == DEV_SW:
-                continue
-            r = (ss.row_dev_i if (mask >> d) & 1 else ss.row_dev_v) + d
-            Mk[d, : cfg.C.shape[1]] = cfg.C[r]
-            Mk[d, cfg.C.shape[1]:] = cfg.D[r]
+        dev = np.arange(ss.nd)
+        on = (np.int64(mask) >> dev) & 1 == 1
+        kr = np.where(on, ss.row_dev_i, ss.row_dev_v) + dev
+        Mk = np.concatenate((cfg.C[kr], cfg.D[kr]), axis=1)  # (nd, n + m)
+        Mk[np.asarray(ss.dev_kind) == DEV_SW] = 0.0  # (an ideal switch is not checked)
         kcols = np.flatnonzero(np.any(Mk != 0.0, axis=0))
         self.kn[i] = len(kcols)
         self.kc[i, : len(kcols)] = kcols

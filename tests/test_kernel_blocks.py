@@ -111,3 +111,24 @@ def test_spwm3_pushes_no_edge_at_a_carrier_maximum():
     # and each leg's two gates change exactly at its crossings: 2 edges per half period
     # and leg, plus the re-assertion of the state at every carrier minimum
     assert len(edges) == N_PERIODS * 3 * (2 * 2 + 2)
+
+
+def test_the_edge_queue_stays_in_time_order_and_in_push_order_at_one_time():
+    """push_edge keeps the queue sorted (the kernel reads the next edge and the due
+    ones at the front): a stable sort by time, a time that is not a number last, and a
+    full queue refused without a change."""
+    from pwlsim.kernel._blocks import push_edge
+
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        eq = np.zeros((41, 3))
+        pushed = []
+        for k in range(40):
+            t = float(rng.choice([0.5, 1.0, 1.5, np.nan])) if rng.random() < 0.5 else float(rng.uniform(0, 2))
+            assert push_edge(eq, t, k, k % 2)
+            pushed.append((t, k, k % 2))
+        assert not push_edge(eq, 0.0, 99, 1) and eq[0, 0] == 40
+        want = sorted(pushed, key=lambda r: (np.isnan(r[0]), 0.0 if np.isnan(r[0]) else r[0]))  # (stable)
+        got = [(eq[i, 0], int(eq[i, 1]), int(eq[i, 2])) for i in range(1, 41)]
+        assert [(g, v) for _, g, v in got] == [(g, v) for _, g, v in want]
+        np.testing.assert_array_equal([t for t, _, _ in got], [t for t, _, _ in want])

@@ -50,15 +50,25 @@ SPWM_REGULAR_ASYM = 2
 
 @njit(cache=True, _nrt=False, inline="always")
 def push_edge(eq, t, gate, value):
-    """Append a gate edge to the queue ``eq`` (row 0: [count, -, -]; rows 1..count:
-    [t, gate, value]: one array, so a call costs one reference count, not four);
-    returns False when the queue is full."""
+    """Insert a gate edge into the queue ``eq`` (row 0: [count, -, -]; rows 1..count:
+    [t, gate, value]: one array, so a call costs one reference count, not four), kept
+    in time order with edges of equal time in the order they were pushed (a leg's
+    "off, then on"), so the kernel finds the next edge and the due ones at the front;
+    a time that is not a number goes last (never due, as before the order was kept).
+    Returns False when the queue is full."""
     n = int(eq[0, 0])
     if n + 1 >= eq.shape[0]:
         return False
-    eq[n + 1, 0] = t
-    eq[n + 1, 1] = gate
-    eq[n + 1, 2] = value
+    p = n + 1
+    if t == t:
+        while p > 1 and not (eq[p - 1, 0] <= t):
+            eq[p, 0] = eq[p - 1, 0]
+            eq[p, 1] = eq[p - 1, 1]
+            eq[p, 2] = eq[p - 1, 2]
+            p -= 1
+    eq[p, 0] = t
+    eq[p, 1] = gate
+    eq[p, 2] = value
     eq[0, 0] = n + 1
     return True
 

@@ -749,9 +749,8 @@ def run_kernel(
                 t_ev = blk_next[b]
             if blk_next[b] <= t + eps_t:
                 blk_due = True
-        for e in range(1, int(eq[0, 0]) + 1):
-            if eq[e, 0] < t_ev:
-                t_ev = eq[e, 0]
+        if eq[0, 0] > 0.0 and eq[1, 0] < t_ev:
+            t_ev = eq[1, 0]  # (the queue is in time order: push_edge)
         if t_ev <= t + eps_t:
             ybuf_ci = -1
             # state and inputs before the changes (device quantities of the events)
@@ -800,15 +799,11 @@ def run_kernel(
                     ybuf_ci = -1
                     changed_any = True
                     other_changed = True
-            # apply due edges in time order
+            # apply due edges in time order: the queue's front (push_edge keeps it in
+            # time order, and edges due at the same instant in the order they were pushed)
             mask = ist[I_MASK]
-            while True:
-                best = -1
-                for e in range(1, int(eq[0, 0]) + 1):
-                    if eq[e, 0] <= t + eps_t and (best < 0 or eq[e, 0] < eq[best, 0]):
-                        best = e
-                if best < 0:
-                    break
+            while eq[0, 0] > 0.0 and eq[1, 0] <= t + eps_t:
+                best = 1
                 g = int(eq[best, 1])
                 v = int(eq[best, 2])
                 if gate[g] != v:
@@ -818,8 +813,7 @@ def run_kernel(
                     else:
                         other_changed = True  # (no bit for it: the full iteration)
                 gate[g] = v
-                # remove it keeping the queue in insertion order: edges due at the same
-                # instant apply in the order they were pushed (a leg's "off, then on")
+                # remove it, keeping the queue's order
                 last = int(eq[0, 0])
                 for e2 in range(best, last):
                     eq[e2, 0] = eq[e2 + 1, 0]

@@ -351,33 +351,3 @@ def test_general_substep_with_repeated_and_zero_eigenvalues_matches_closed_form(
         scale = max(scale, np.abs(ref).max())
         assert np.abs(r[p] - ref).max() <= 1e-11 * np.abs(ref).max(), p
     assert scale > 100.0  # the currents are not trivially small
-
-
-def test_cached_input_weights_are_not_reused_across_runs_or_speed_changes():
-    """The fast path caches each configuration's input weights (W U per group) in the
-    configuration tables, which outlive a run. A speed step changes the back-EMF
-    amplitude inside a run, and a later run of the same circuit must not take the
-    weights an earlier run cached at another amplitude: here the last run steps from
-    1000 to 2000 rpm where the run before it stepped to 3000 rpm at the same instant,
-    both with every configuration already in the tables (one kernel call each, so a
-    per-run count of amplitude changes alone would repeat). dt = 25 us: nearly every
-    sub-step is a general one, the weights' user."""
-    from pwlsim.control import FOC, SpeedProfile
-
-    M = PMSM("M", ("a", "b", "c"), PMSMParams(), 1000.0, speed_signal="M.w_e")
-    c = Circuit("speeds").add(VoltageSource("Vdc", "p", "0", value=800.0))
-    c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c")).add(M)
-
-    def ctl(n1):
-        return [SpeedProfile(M, (0.0, 4e-3, 4.001e-3), (1000.0, 1000.0, n1)), FOC("inv", M, 0.0, 100.0, 20e3, 800.0)]
-
-    kw = dict(t_end=8e-3, dt=25e-6, probes=["I(M.La)", "I(M.Lb)"])
-    for n1 in (3000.0, 2000.0, 3000.0, 2000.0):  # every configuration of both runs in the tables
-        simulate(c, controls=ctl(n1), **kw)
-    simulate(c, controls=ctl(3000.0), **kw)
-    fast = simulate(c, controls=ctl(2000.0), **kw)
-    slow = simulate(c, controls=ctl(2000.0), settings={"fast_path": False}, **kw)
-    _rel_close(fast.signals, slow.signals, "signals", tol=1e-9)
-    _rel_close(fast.integrals, slow.integrals, "integrals", tol=1e-9)
-    assert fast.stats["events"] == slow.stats["events"]
-    assert fast.stats["configurations_added"] == 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import itertools
 import threading
 import time
 from collections import OrderedDict
@@ -194,13 +193,6 @@ class _ConfigCache:
         self.kn = np.zeros(cap, np.int64)
         self.kc = np.zeros((cap, n + m), np.int64)
         self.KC = np.zeros((cap, n + m, max(nd, 1)))
-        # the input weights of a general sub-step, per group g (fast path): WS[i, g, j] =
-        # sum of W[j, k] in_c[k] over the group's sinusoidal inputs k, WC[i, g, j] the same
-        # over its constant ones; valid while wgen[i] equals the kernel's input generation
-        # (I_INGEN: unique per run and per change of an amplitude; -1 never valid)
-        self.wgen = np.full(cap, -1, np.int64)
-        self.WS = np.zeros((cap, ngrp, n), np.complex128)
-        self.WC = np.zeros((cap, ngrp, n), np.complex128)
         self.f_ok = np.zeros(cap, np.int64)
         self.f_h = np.zeros(cap)
         self.f_om = np.zeros((cap, ngrp))
@@ -215,7 +207,7 @@ class _ConfigCache:
         return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
                 self.Ku,
                 self.cand, self.nw, self.w, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
-                self.kn, self.kc, self.KC, self.wgen, self.WS, self.WC,
+                self.kn, self.kc, self.KC,
                 self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
 
     def add(self, mask):
@@ -311,8 +303,6 @@ class _ConfigCache:
         for i, mk in enumerate(self.masks):
             self._insert(mk, i)
 
-
-_RUN_SERIAL = itertools.count(1)
 
 #: the kernel-side configuration tables of recently simulated models, by fingerprint
 #: (netlist and probes): a repeated run of a circuit starts with every configuration
@@ -600,9 +590,6 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     fst = np.zeros(K.N_FST)
     ist = np.zeros(K.N_IST, np.int64)
     ist[K.I_PENDING] = 1
-    # input generations of this run: unique in the process (the configuration tables,
-    # and the input weights cached in them, outlive a run)
-    ist[K.I_INGEN] = next(_RUN_SERIAL) << 32
     gate = np.zeros(max(1, len(net.gates)), np.int64)
     acc = np.zeros(len(ch))
     xub = np.zeros(n + m)  # state and inputs before the present instant's changes

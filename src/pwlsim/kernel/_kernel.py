@@ -100,8 +100,7 @@ I_ETH_OK = 21
 I_NROT = 22
 I_YBUF_CI = 23
 I_EV_RESUME = 24  # the iteration converged before a return for a full event buffer
-I_INGEN = 25  # generation of the input amplitudes (the cached input weights c_WS/c_WC)
-N_IST = 26
+N_IST = 25
 
 # ---- float state slots (fst)
 F_T = 0
@@ -286,7 +285,7 @@ def run_kernel(
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
     hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_sn, c_si, c_sv, c_P, c_Kx, c_Ku, c_cand,
-    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, c_wgen, c_WS, c_WC, f_ok, f_h, f_om, f_Phi, f_Gam,
+    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
     # settings
@@ -380,7 +379,6 @@ def run_kernel(
             in_c[k] = in_amp[k] * bus[in_signal[k]] * in_u[k]
         else:
             in_c[k] = 0.0
-    ist[I_INGEN] += 1
     # theta_g(t) = theta_g(t_ref) + omega_g (t - t_ref): no accumulated rounding; t_ref and
     # theta_ref (in wf) persist across calls of one run
     if ist[I_RUN_INIT] == 0:
@@ -795,7 +793,6 @@ def run_kernel(
                         Rh[g] = complex(np.cos(w_new * 0.5 * h), np.sin(w_new * 0.5 * h)) if w_new != 0.0 else 1.0 + 0.0j
                         eth_ok = False
                     in_c[k] = a_new
-                    ist[I_INGEN] += 1
                     ybuf_ci = -1
                     changed_any = True
                     other_changed = True
@@ -912,49 +909,11 @@ def run_kernel(
                 Uh[k] = v
                 um[k] = v.real
                 u1[k] = v.real * rg.real - v.imag * rg.imag
-                if uk == 0.0 or fast == 1:
+                if uk == 0.0:
                     continue
                 g = in_group[k]
                 for i in range(n):
                     wu[g, i] += cmul(c_W[ci, i, k], uk)
-            if fast == 1:
-                # wu = W U per group from the configuration's cached weights: U_k is
-                # in_c[k] e^{j theta_g} for a sinusoidal input and constant for a fixed
-                # one, so only a bus-driven input is weighted here, at every sub-step
-                if c_wgen[ci] != ist[I_INGEN]:
-                    for g in range(ngrp):
-                        for i in range(n):
-                            c_WS[ci, g, i] = 0.0
-                            c_WC[ci, g, i] = 0.0
-                    for k in range(m):
-                        kind = in_kind[k]
-                        g = in_group[k]
-                        if kind == 2 or kind == 4:
-                            b = in_c[k]
-                            if b == 0.0:
-                                continue
-                            for i in range(n):
-                                c_WS[ci, g, i] += cmul(c_W[ci, i, k], b)
-                        elif kind == 0 or kind == 1:
-                            br = 1.0 if kind == 0 else in_value[k]
-                            if br == 0.0:
-                                continue
-                            for i in range(n):
-                                c_WC[ci, g, i] += rmul(br, c_W[ci, i, k])
-                    c_wgen[ci] = ist[I_INGEN]
-                for g in range(ngrp):
-                    eg = eth[g]
-                    for i in range(n):
-                        wu[g, i] = c_WC[ci, g, i] + cmul(c_WS[ci, g, i], eg)
-                for k in range(m):
-                    if in_kind[k] != 3:
-                        continue
-                    uk = U[k]
-                    if uk == 0.0:
-                        continue
-                    g = in_group[k]
-                    for i in range(n):
-                        wu[g, i] += cmul(c_W[ci, i, k], uk)
             # the eigen-coefficients, only where an input drives the mode (wu != 0: the
             # others are never read) and once per distinct eigenvalue (a symmetric
             # three-phase winding has a repeated one; lam = 0 needs no exponential)

@@ -351,3 +351,36 @@ def test_general_substep_with_repeated_and_zero_eigenvalues_matches_closed_form(
         scale = max(scale, np.abs(ref).max())
         assert np.abs(r[p] - ref).max() <= 1e-11 * np.abs(ref).max(), p
     assert scale > 100.0  # the currents are not trivially small
+
+
+def test_packed_complementarity_rows_give_the_sparse_rows_bit_for_bit():
+    """The fast path's complementarity check reads every device's checked quantity (its
+    current if it conducts, its voltage if it blocks) from rows packed over the
+    configuration's nonzero columns (c_KC, c_kc); summed in the kernel's order they give
+    the sparse rows' values exactly, in every configuration the drive visits."""
+    from pwlsim._simulate import _CACHES
+    from pwlsim.statespace import DEV_SW
+
+    c, ctl, probes = _drivetrain("conventional")
+    simulate(c, t_end=2e-3, dt=25e-6, controls=ctl, probes=probes)
+    cache = list(_CACHES.values())[-1]  # (the tables of the last model run)
+    ss, n = cache.ss, cache.ss.n
+    rng = np.random.default_rng(7)
+    assert cache.count > 20
+    for i in range(cache.count):
+        mask = cache.masks[i]
+        z = rng.normal(size=n + ss.m) * rng.choice([1e-3, 1.0, 1e3], size=n + ss.m)
+        for d in range(ss.nd):
+            if ss.dev_kind[d] == DEV_SW:  # an ideal switch is not checked
+                continue
+            r = (ss.row_dev_i if (mask >> d) & 1 else ss.row_dev_v) + d
+            nx, nu = cache.sn[i, r]
+            want = 0.0
+            for a in range(nx):
+                want += cache.sv[i, r, a] * z[cache.si[i, r, a]]
+            for a in range(nx, nx + nu):
+                want += cache.sv[i, r, a] * z[n + cache.si[i, r, a]]
+            got = 0.0
+            for jj in range(cache.kn[i]):
+                got += cache.KC[i, jj, d] * z[cache.kc[i, jj]]
+            assert got == want, (i, d)

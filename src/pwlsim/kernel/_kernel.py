@@ -33,11 +33,7 @@ quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
 values are the last sub-step's end values, the complementarity check evaluates
 every device's checked quantity at once from rows packed over the configuration's
-nonzero columns (``c_KC``; the same values as the sparse rows), a general sub-step
-takes ``W U`` per input group from weights cached in the configuration's tables
-(``c_WS``, ``c_WC``: valid for one generation ``I_INGEN`` of the input amplitudes,
-new at every call and every amplitude change and unique in the process; only
-bus-driven inputs are weighted at every sub-step), an instant where no gate and no
+nonzero columns (``c_KC``; the same values as the sparse rows), an instant where no gate and no
 bus signal changes skips the consistency iteration, and so does one where only
 gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate
@@ -125,7 +121,7 @@ def config_hash(mask, hs):
 
 def config_slot(mask, hs):
     """:func:`config_hash` in plain Python, for the tables' owner (the same slot for every
-    int64 mask: Python's shifts, xor and modulo of ints agree with numba's on int64).
+    int64 mask: Python's shifts, xor and bitwise and of ints agree with numba's on int64).
     Calling the numba function from Python would load a second compiled entry point
     from numba's cache at every process start (~10 ms of a warm start)."""
     mask = int(mask)

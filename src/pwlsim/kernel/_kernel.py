@@ -561,9 +561,10 @@ def run_kernel(
                     continue
                 # complementarity: currents of conducting, voltages of blocking devices
                 if fast == 1 and c_flags[ci, 1] == 0:
-                    # unconstrained: P is the identity
+                    # unconstrained: P is the identity; 0.0 + x is exactly what the
+                    # product P x gives, +0.0 for a state of -0.0 included
                     for j in range(n):
-                        xt[j] = x[j]
+                        xt[j] = 0.0 + x[j]
                 else:
                     for j in range(n):
                         xt[j] = 0.0

@@ -178,3 +178,43 @@ def peak_rss_mb():
 
 def nproc():
     return os.cpu_count()
+
+
+def float_environment():
+    """What decides the last bits of a floating-point result on this host.
+
+    numba compiles for the host CPU (``llvm_host_cpu``), and the OpenBLAS in
+    numpy's and scipy's wheels picks its kernels at run time by CPU
+    (``openblas_core``; eigendecompositions and solves of the configuration
+    matrices go through it). Two hosts that differ here can give results that
+    differ in the last bits, and over a whole cycle of switching decisions by
+    more: session 13 found session 11's code giving session 12's R4 numbers on
+    session 12's host (znver4, SkylakeX kernels), not session 11's numbers.
+    Compare results bit for bit only between rows with the same values here.
+    """
+    env = {"llvm_host_cpu": None, "openblas_core": None}
+    try:
+        import llvmlite.binding as ll
+
+        env["llvm_host_cpu"] = ll.get_host_cpu_name()
+    except Exception:  # (not a benchmark failure)
+        pass
+    try:
+        import ctypes
+        import glob
+
+        d = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
+        for path in sorted(glob.glob(os.path.join(d, "*openblas*"))):
+            lib = ctypes.CDLL(path)
+            for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename64_",
+                         "openblas_get_corename"):
+                f = getattr(lib, name, None)
+                if f is not None:
+                    f.restype = ctypes.c_char_p
+                    env["openblas_core"] = f().decode()
+                    break
+            if env["openblas_core"]:
+                break
+    except Exception:
+        pass
+    return env

@@ -26,6 +26,7 @@ from pwlsim.studies import run_cycle
 from pwlsim.studies._cycle_switching import AUTO_SPECIALISE_T_END, cycle_references, run_cycle_switching
 
 from _worker import task_yardstick  # the host's speed before and after (see _worker.py)
+from _common import float_environment  # the host's CPU and OpenBLAS kernels (results' last bits)
 
 
 def main():
@@ -63,7 +64,7 @@ def main():
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
            "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"],
-           "host_yardstick": yard, "detail": o}
+           "host_yardstick": yard, "float_environment": float_environment(), "detail": o}
     text = json.dumps(row, indent=1, default=float)
     print(text)
     if a.json:

@@ -486,7 +486,7 @@ def machine_info():
             "numpy": np.__version__, "scipy": scipy.__version__, "pwlsim": getattr(pwlsim, "__version__", "?"),
             "ngspice": ngv, "git_head": head, "src_uncommitted_changes": dirty,
             "PYTHONDONTWRITEBYTECODE": os.environ.get("PYTHONDONTWRITEBYTECODE"),
-            "load_average_at_end": os.getloadavg()}
+            "load_average_at_end": os.getloadavg(), **C.float_environment()}
 
 
 def _pick(rows, case, tool, **kv):

@@ -304,13 +304,26 @@ def test_spwm3_initial_gates_with_carrier_phase():
 
 
 # ------------------------------------------------------------ buffering, decimation
-def test_small_buffers_and_decimation_do_not_change_results():
+def test_small_buffers_and_decimation_do_not_change_results(tmp_path):
     c = buck(R_L=0.01)
     kw = dict(t_end=3e-3, dt=1e-6, controls=[PWM("g", 20e3, 0.45)], probes=["V(out)", "I(L1)"])
     a = simulate(c, **kw)
-    b = simulate(c, settings={"buffer": 16}, **kw)  # flushes every 16 rows
-    for f in ("t", "signals", "integrals", "events", "event_config", "final_state"):
-        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert len(a.events) > 64
+    b = simulate(c, settings={"buffer": 16}, **kw)  # in memory: the event buffer grows from 16 rows
+    f = simulate(c, settings={"buffer": 16}, out=tmp_path / "r.h5", **kw)  # streamed: flushed every 16 rows
+    for r in (b, f):
+        for name in ("t", "signals", "integrals", "events", "event_config", "final_state"):
+            assert np.array_equal(getattr(a, name), getattr(r, name)), name
+        assert r.stats["samples"] == a.stats["samples"] == len(a.t)
+    # every sub-step recorded: the number of rows is not known in advance, so the
+    # record buffer grows too (in memory) or is flushed (streamed)
+    sub = simulate(c, settings={"record_substeps": True}, **kw)
+    assert len(sub.t) > 3001
+    for extra in ({}, {"out": tmp_path / "s.h5"}):
+        r = simulate(c, settings={"record_substeps": True, "buffer": 16}, **extra, **kw)
+        for name in ("t", "signals", "integrals", "events", "event_config", "final_state"):
+            assert np.array_equal(getattr(sub, name), getattr(r, name)), name
+        assert r.stats["samples"] == len(sub.t)
     d = simulate(c, decimation=7, **kw)
     assert np.array_equal(d.t[:-1], a.t[::7][: len(d.t) - 1])
     assert d.t[-1] == a.t[-1]  # the end point is always recorded

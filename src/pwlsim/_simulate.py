@@ -48,9 +48,12 @@ class SimSettings:
     max_iter : int
         Bound of the consistency iteration at one instant.
     buffer : int
-        Rows of the in-kernel probe and event buffers before they are flushed. A
-        run kept in memory without ``out`` whose whole record fits in 64 MB gets
-        one record buffer for the whole run instead (no flushes, no copies).
+        Rows of the in-kernel probe and event buffers before they are flushed (to
+        ``out``, to ``event_sink``, or into chunks of the result). A run kept in
+        memory without ``out`` is not flushed: its buffers start at this size
+        (the record buffer at the whole run's rows if they fit in 64 MB) and
+        grow, sized from the rate so far, so that every row is written once,
+        where the result holds it.
     max_substeps : int
         Bound on the sub-steps (intervals between discrete instants: gate edges,
         sampling instants, located crossings) inside one fixed step; exceeding it
@@ -323,6 +326,29 @@ def _config_cache(ss):
     return c
 
 
+def _grown(buf, used, need, t, t_end):
+    """A larger copy of the first ``used`` rows of ``buf``, room for at least ``need`` rows.
+
+    Sized for the rest of the run at the rate so far (rows per simulated second up
+    to the present time ``t``), with a quarter in reserve, and at least doubled,
+    at most 16 times as large: ``np.empty`` reserves the memory, and only the
+    rows written are ever touched.
+    """
+    cap = buf.shape[0]
+    est = int(1.25 * used * t_end / t) if t > 0 else 0
+    new = max(need, 2 * cap, min(est, 16 * cap))
+    out = np.empty((new,) + buf.shape[1:], buf.dtype)
+    out[:used] = buf[:used]
+    return out
+
+
+def _joined(chunks, tail):
+    """The flushed chunks and the rows still in the buffer, as one array (no copy if one)."""
+    if not chunks:
+        return tail
+    return np.concatenate(chunks + [tail])
+
+
 def _sparse_rows(cfg):
     """(counts, indices, values) of the nonzero terms of every output row of ``[C D]``.
 
@@ -579,6 +605,11 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     # which for a 3.7 MB buffer cost ~0.4 ms of every run, 2 % of a 20 ms R1)
     ev = np.empty((nev, K.N_EVCOL))
     ev_mask = np.empty(nev, np.int64)
+    # kept in memory and not streamed: the buffers grow instead of being flushed (each
+    # row written once, where the result holds it; fresh memory is what costs here:
+    # flushed chunks and their concatenation touched and copied every row twice more)
+    grow_rec = keep and out is None
+    grow_ev = grow_rec and event_sink is None
 
     # ---- state
     try:
@@ -663,25 +694,33 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 continue
             if status in (K.ST_REC_FULL, K.ST_EV_FULL, K.ST_DONE):
                 r_n, e_n = int(ist[K.I_REC_N]), int(ist[K.I_EV_N])
-                n_samples += r_n
                 if writer is not None:
                     writer.append_samples(rec[:r_n, 0], rec[:r_n, 1:1 + len(sig_names)], rec[:r_n, nsig:])
                     writer.append_events(ev[:e_n], ev_mask[:e_n])
                 if event_sink is not None and e_n > 0:
                     event_sink(ev[:e_n], ev_mask[:e_n])
-                if keep:
-                    last = status == K.ST_DONE and not chunks_rec
-                    # the only chunk of a run is handed over without a copy
-                    chunks_rec.append(rec[:r_n] if last else rec[:r_n].copy())
-                    if event_sink is None:
-                        chunks_ev.append(ev[:e_n] if last else ev[:e_n].copy())
-                        chunks_evm.append(ev_mask[:e_n] if last else ev_mask[:e_n].copy())
-                ist[K.I_REC_N] = 0
-                ist[K.I_EV_N] = 0
+                if status == K.ST_DONE:
+                    n_samples += r_n
+                    break
+                # a run kept in memory only: the buffer that filled up grows (the kernel
+                # goes on writing after its rows), the other one is left alone
+                if grow_rec and status == K.ST_REC_FULL:
+                    rec = _grown(rec, r_n, r_n + 1, fst[K.F_T], st.t_end)
+                if grow_ev and status == K.ST_EV_FULL:
+                    ev = _grown(ev, e_n, e_n + nd + 16, fst[K.F_T], st.t_end)
+                    ev_mask = _grown(ev_mask, e_n, ev.shape[0], fst[K.F_T], st.t_end)
+                if not grow_rec:
+                    n_samples += r_n
+                    if keep:
+                        chunks_rec.append(rec[:r_n].copy())
+                    ist[K.I_REC_N] = 0
+                if not grow_ev:
+                    if keep and event_sink is None:
+                        chunks_ev.append(ev[:e_n].copy())
+                        chunks_evm.append(ev_mask[:e_n].copy())
+                    ist[K.I_EV_N] = 0
                 if bar is not None:
                     bar.update(fst[K.F_T] - bar.n)
-                if status == K.ST_DONE:
-                    break
                 continue
             _raise_kernel_error(status, ss, cache, fst, ist, net, controls)
         wall = time.perf_counter() - wall0
@@ -732,14 +771,11 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             bar.close()
         signals.__exit__(None, None, None)
     if keep:
-        def _join(chunks, empty):
-            if len(chunks) == 1:
-                return chunks[0]
-            return np.concatenate(chunks) if chunks else empty
-
-        R = _join(chunks_rec, np.zeros((0, rec.shape[1])))
-        E = _join(chunks_ev, np.zeros((0, K.N_EVCOL)))
-        EM = _join(chunks_evm, np.zeros(0, np.int64))
+        # the rows of the last kernel call, after those flushed before (if any)
+        r_n, e_n = int(ist[K.I_REC_N]), int(ist[K.I_EV_N])
+        R = _joined(chunks_rec, rec[:r_n])
+        E, EM = (_joined(chunks_ev, ev[:e_n]), _joined(chunks_evm, ev_mask[:e_n])) if event_sink is None else (
+            np.zeros((0, K.N_EVCOL)), np.zeros(0, np.int64))
     else:
         R = np.zeros((0, rec.shape[1]))
         E = np.zeros((0, K.N_EVCOL))

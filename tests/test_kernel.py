@@ -309,7 +309,7 @@ def test_small_buffers_and_decimation_do_not_change_results(tmp_path):
     kw = dict(t_end=3e-3, dt=1e-6, controls=[PWM("g", 20e3, 0.45)], probes=["V(out)", "I(L1)"])
     a = simulate(c, **kw)
     assert len(a.events) > 64
-    b = simulate(c, settings={"buffer": 16}, **kw)  # in memory: the event buffer grows from 16 rows
+    b = simulate(c, settings={"buffer": 16}, **kw)  # in memory: the event store grows, windows of 16 rows
     f = simulate(c, settings={"buffer": 16}, out=tmp_path / "r.h5", **kw)  # streamed: flushed every 16 rows
     for r in (b, f):
         for name in ("t", "signals", "integrals", "events", "event_config", "final_state"):
@@ -324,6 +324,14 @@ def test_small_buffers_and_decimation_do_not_change_results(tmp_path):
         for name in ("t", "signals", "integrals", "events", "event_config", "final_state"):
             assert np.array_equal(getattr(sub, name), getattr(r, name)), name
         assert r.stats["samples"] == len(sub.t)
+    # the record store grows while an event sink takes the events (R4's path, in memory)
+    got, cfg = [], []
+    r = simulate(c, settings={"record_substeps": True, "buffer": 16}, **kw,
+                 event_sink=lambda ev, m: (got.append(ev.copy()), cfg.append(m.copy())))
+    for name in ("t", "signals", "integrals", "final_state"):
+        assert np.array_equal(getattr(sub, name), getattr(r, name)), name
+    assert r.stats["samples"] == len(sub.t) and len(r.events) == 0 and len(got) > 2
+    assert np.array_equal(np.concatenate(got), sub.events) and np.array_equal(np.concatenate(cfg), sub.event_config)
     d = simulate(c, decimation=7, **kw)
     assert np.array_equal(d.t[:-1], a.t[::7][: len(d.t) - 1])
     assert d.t[-1] == a.t[-1]  # the end point is always recorded

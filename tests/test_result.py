@@ -60,6 +60,7 @@ def test_save_and_load_every_field(tmp_path):
 
 def test_streamed_run_equals_in_memory_run(tmp_path):
     p = tmp_path / "stream.h5"
+    _run()  # the configurations built first (their returns count iterations): both runs below find them
     # small buffers: many flushes, so the file is written chunk by chunk
     streamed = _run(out=p, settings={"buffer": 64})
     mem = _run()

@@ -48,12 +48,14 @@ class SimSettings:
     max_iter : int
         Bound of the consistency iteration at one instant.
     buffer : int
-        Rows of the in-kernel probe and event buffers before they are flushed (to
-        ``out``, to ``event_sink``, or into chunks of the result). A run kept in
-        memory without ``out`` is not flushed: its buffers start at this size
-        (the record buffer at the whole run's rows if they fit in 64 MB) and
-        grow, sized from the rate so far, so that every row is written once,
-        where the result holds it.
+        Rows the kernel writes into its probe and event buffers between returns
+        to Python (where an interrupt is acted on and the progress bar moves) and
+        flushes (to ``out``, to ``event_sink``, or into chunks of the result). A
+        run kept in memory without ``out`` does not flush its record, nor its
+        events unless ``event_sink`` takes them: they are written into stores
+        that grow, sized from the rate so far (the record's at the whole run's
+        rows from the start where they fit in 64 MB and sub-steps are not
+        recorded), so that every row is written once, where the result holds it.
     max_substeps : int
         Bound on the sub-steps (intervals between discrete instants: gate edges,
         sampling instants, located crossings) inside one fixed step; exceeding it
@@ -326,27 +328,38 @@ def _config_cache(ss):
     return c
 
 
-def _grown(buf, used, need, t, t_end):
-    """A larger copy of the first ``used`` rows of ``buf``, room for at least ``need`` rows.
+def _grown_size(cap, used, need, t, t_end, most=None):
+    """Rows of a grown store: room for ``need`` rows, sized for the rest of the run.
 
-    Sized for the rest of the run at the rate so far (rows per simulated second up
-    to the present time ``t``), with a quarter in reserve, and at least doubled,
-    at most 16 times as large: ``np.empty`` reserves the memory, and only the
-    rows written are ever touched.
+    The rate so far (``used`` rows up to the simulated time ``t``) with a quarter in
+    reserve, at least twice and at most 16 times the present ``cap``, and at most
+    ``most`` (the run's rows, where they are known). ``np.empty`` only reserves the
+    memory: the rows never written are never touched.
     """
-    cap = buf.shape[0]
-    est = int(1.25 * used * t_end / t) if t > 0 else 0
-    new = max(need, 2 * cap, min(est, 16 * cap))
-    out = np.empty((new,) + buf.shape[1:], buf.dtype)
-    out[:used] = buf[:used]
+    est = int(1.25 * used * (t_end / t)) if t > 0 else 0
+    new = max(2 * cap, min(est, 16 * cap))
+    if most is not None:
+        new = min(new, most)
+    return max(new, need)
+
+
+def _moved(store, used, rows):
+    """A new store of ``rows`` rows holding the first ``used`` rows of ``store``."""
+    out = np.empty((rows,) + store.shape[1:], store.dtype)
+    out[:used] = store[:used]
     return out
 
 
-def _joined(chunks, tail):
-    """The flushed chunks and the rows still in the buffer, as one array (no copy if one)."""
-    if not chunks:
-        return tail
-    return np.concatenate(chunks + [tail])
+def _joined(chunks, tail, store_rows, first_rows):
+    """The flushed chunks and the rows still in the buffer, as one array.
+
+    No copy where there is one piece, unless it is a view of a store that grew
+    (from ``first_rows`` to ``store_rows``) and uses less than half of it -- a store
+    grown on a burst of early rows: then a copy of its own.
+    """
+    if chunks:
+        return np.concatenate(chunks + [tail])
+    return tail.copy() if store_rows > first_rows and 2 * tail.shape[0] < store_rows else tail
 
 
 def _sparse_rows(cfg):
@@ -599,17 +612,23 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         n_rows = int(st.t_end / (st.dt * st.decimation)) + 16
         if not keep or out is not None or n_rows * (nsig + len(ch)) > 2**23:
             n_rows = min(nbuf, n_rows)
-    rec = np.empty((n_rows, nsig + len(ch)))
+    rec_store = np.empty((n_rows, nsig + len(ch)))
     nev = max(nbuf, 2 * nd + 16)  # the kernel needs room for one instant's events (nd)
     # (the kernel only writes these, and Python reads only the rows it wrote: no zeroing,
     # which for a 3.7 MB buffer cost ~0.4 ms of every run, 2 % of a 20 ms R1)
-    ev = np.empty((nev, K.N_EVCOL))
-    ev_mask = np.empty(nev, np.int64)
-    # kept in memory and not streamed: the buffers grow instead of being flushed (each
+    ev_store = np.empty((nev, K.N_EVCOL))
+    evm_store = np.empty(nev, np.int64)
+    # kept in memory and not streamed: the stores grow instead of being flushed (each
     # row written once, where the result holds it; fresh memory is what costs here:
-    # flushed chunks and their concatenation touched and copied every row twice more)
+    # flushed chunks and their concatenation touched and copied every row twice more).
+    # The kernel writes into windows of at most nbuf rows past the rows written, so it
+    # still returns every nbuf rows (an interrupt, the progress bar) and a return
+    # copies nothing unless the store itself is full.
     grow_rec = keep and out is None
     grow_ev = grow_rec and event_sink is None
+    rows_most = None if st.record_substeps else int(st.t_end / (st.dt * st.decimation)) + 16
+    rec = rec_store[:min(n_rows, nbuf)] if grow_rec else rec_store
+    ev, ev_mask = ev_store, evm_store
 
     # ---- state
     try:
@@ -699,16 +718,24 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                     writer.append_events(ev[:e_n], ev_mask[:e_n])
                 if event_sink is not None and e_n > 0:
                     event_sink(ev[:e_n], ev_mask[:e_n])
+                if bar is not None:
+                    bar.update(fst[K.F_T] - bar.n)
                 if status == K.ST_DONE:
                     n_samples += r_n
                     break
-                # a run kept in memory only: the buffer that filled up grows (the kernel
-                # goes on writing after its rows), the other one is left alone
+                # a run kept in memory only: the window that filled up moves on (the
+                # kernel goes on writing after its rows), its store grown if it is full
                 if grow_rec and status == K.ST_REC_FULL:
-                    rec = _grown(rec, r_n, r_n + 1, fst[K.F_T], st.t_end)
+                    if r_n + 1 > rec_store.shape[0]:
+                        rec_store = _moved(rec_store, r_n, _grown_size(rec_store.shape[0], r_n, r_n + 1, fst[K.F_T],
+                                                                        st.t_end, rows_most))
+                    rec = rec_store[:min(rec_store.shape[0], r_n + nbuf)]
                 if grow_ev and status == K.ST_EV_FULL:
-                    ev = _grown(ev, e_n, e_n + nd + 16, fst[K.F_T], st.t_end)
-                    ev_mask = _grown(ev_mask, e_n, ev.shape[0], fst[K.F_T], st.t_end)
+                    if e_n + nd + 16 > ev_store.shape[0]:
+                        rows = _grown_size(ev_store.shape[0], e_n, e_n + nd + 16, fst[K.F_T], st.t_end)
+                        ev_store, evm_store = _moved(ev_store, e_n, rows), _moved(evm_store, e_n, rows)
+                    w = min(ev_store.shape[0], e_n + nev)  # (>= e_n + nd: room for one instant)
+                    ev, ev_mask = ev_store[:w], evm_store[:w]
                 if not grow_rec:
                     n_samples += r_n
                     if keep:
@@ -719,8 +746,6 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                         chunks_ev.append(ev[:e_n].copy())
                         chunks_evm.append(ev_mask[:e_n].copy())
                     ist[K.I_EV_N] = 0
-                if bar is not None:
-                    bar.update(fst[K.F_T] - bar.n)
                 continue
             _raise_kernel_error(status, ss, cache, fst, ist, net, controls)
         wall = time.perf_counter() - wall0
@@ -773,8 +798,9 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
     if keep:
         # the rows of the last kernel call, after those flushed before (if any)
         r_n, e_n = int(ist[K.I_REC_N]), int(ist[K.I_EV_N])
-        R = _joined(chunks_rec, rec[:r_n])
-        E, EM = (_joined(chunks_ev, ev[:e_n]), _joined(chunks_evm, ev_mask[:e_n])) if event_sink is None else (
+        R = _joined(chunks_rec, rec[:r_n], rec_store.shape[0], n_rows)
+        E, EM = (_joined(chunks_ev, ev[:e_n], ev_store.shape[0], nev),
+                 _joined(chunks_evm, ev_mask[:e_n], ev_store.shape[0], nev)) if event_sink is None else (
             np.zeros((0, K.N_EVCOL)), np.zeros(0, np.int64))
     else:
         R = np.zeros((0, rec.shape[1]))

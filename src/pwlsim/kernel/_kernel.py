@@ -144,9 +144,10 @@ def _lookup(hkeys, hvals, mask):
 @njit(cache=True, _nrt=False, inline="always")
 def _device_allowed(dev_kind, dev_gate, gate, d):
     """May device d conduct under the present gates?"""
-    if dev_kind[d] == DEV_D:
+    du = np.uint64(d)  # (unsigned indices: see _row)
+    if dev_kind[du] == DEV_D:
         return True
-    return gate[dev_gate[d]] == 1
+    return gate[np.uint64(dev_gate[du])] == 1
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -154,11 +155,16 @@ def _row(sn, si, sv, ci, r, x, u):
     """y_r = C[ci, r] x + D[ci, r] u from the sparse rows (nonzero terms only, in
     the dense order: the same rounding). No array views: they cost reference counting."""
     acc = 0.0
-    nx = sn[ci, r, 0]
+    # unsigned indices: numba skips the negative-index wrap-around for them (three
+    # instructions per index; ci, r and the table's column indices are never negative)
+    c = np.uint64(ci)
+    rr = np.uint64(r)
+    nx = sn[c, rr, 0]
     for a in range(nx):
-        acc += sv[ci, r, a] * x[si[ci, r, a]]
-    for a in range(nx, nx + sn[ci, r, 1]):
-        acc += sv[ci, r, a] * u[si[ci, r, a]]
+        acc += sv[c, rr, a] * x[np.uint64(si[c, rr, a])]
+    for q in range(sn[c, rr, 1]):
+        a = np.uint64(nx + q)
+        acc += sv[c, rr, a] * u[np.uint64(si[c, rr, a])]
     return acc
 
 
@@ -210,7 +216,7 @@ def _phasors(in_group, in_kind, in_value, in_signal, in_c, bus, eth, U):
 def _rotate(U, in_group, R, U_out, u_out):
     """U_out = U e^{j omega_g tau} (R[g] = e^{j omega_g tau}); u_out = Re(U_out)."""
     for k in range(U.shape[0]):
-        v = U[k] * R[in_group[k]]
+        v = U[k] * R[np.uint64(in_group[k])]
         U_out[k] = v
         u_out[k] = v.real
 
@@ -224,7 +230,7 @@ def _substep(lam, V, Vinv, W, x, U, in_group, omega, tau, E, G, R, wu, work_c, U
     apply_coef(V, Vinv, xm, wu, E, G, R, True, work_c, x1)
     _rotate(U, in_group, R, Uh, um)
     for k in range(U.shape[0]):
-        u1[k] = (Uh[k] * R[in_group[k]]).real
+        u1[k] = (Uh[k] * R[np.uint64(in_group[k])]).real
 
 
 @njit(cache=True, _nrt=False, inline="never")
@@ -427,9 +433,9 @@ def run_kernel(
             elif kind == 1:
                 U[k] = in_value[k]
             elif kind == 2 or kind == 4:
-                U[k] = cmul(in_c[k], eth[in_group[k]])
+                U[k] = cmul(in_c[k], eth[np.uint64(in_group[k])])
             else:
-                U[k] = bus[in_signal[k]]
+                U[k] = bus[np.uint64(in_signal[k])]
             u0[k] = U[k].real
 
         # ------------------------------------------------ pending consistency iteration
@@ -456,10 +462,10 @@ def run_kernel(
                 ci = -1
                 hh = config_hash(mask, hs_tab)
                 for _ in range(hs_tab):
-                    if hkeys[hh] == mask:
-                        ci = hvals[hh]
+                    if hkeys[np.uint64(hh)] == mask:
+                        ci = hvals[np.uint64(hh)]
                         break
-                    if hkeys[hh] == -1:
+                    if hkeys[np.uint64(hh)] == -1:
                         break
                     hh = (hh + 1) & (hs_tab - 1)
                 if ci < 0:
@@ -467,6 +473,7 @@ def run_kernel(
                     ist[I_NEED] = mask
                     ist[I_EQ_N] = int(eq[0, 0])
                     return ST_NEED_CONFIG
+                cu = np.uint64(ci)  # (found: ci >= 0)
                 # repeated configuration: chatter
                 for s in range(nseen):
                     if seen[s] == mask:
@@ -481,9 +488,9 @@ def run_kernel(
                         return ST_ERR_CHATTER
                 seen[nseen] = mask
                 nseen += 1
-                if c_flags[ci, 0] == 1:
+                if c_flags[cu, 0] == 1:
                     # loop of voltage branches: turn off the diodes in it
-                    loop = c_loop[ci]
+                    loop = c_loop[cu]
                     newmask = mask
                     for d in range(nd):
                         if (loop >> d) & 1 and dev_kind[d] == DEV_D and (mask >> d) & 1:
@@ -501,21 +508,21 @@ def run_kernel(
                         return ST_ERR_SHORT
                     mask = newmask
                     continue
-                if c_flags[ci, 2] == 1:
+                if c_flags[cu, 2] == 1:
                     ist[I_ERR_MASK] = mask
                     fst[F_ERR_T] = t
                     ist[I_EQ_N] = int(eq[0, 0])
                     return ST_ERR_FALLBACK
                 # inductor-cutset constraints violated by the present state?
-                nc = c_flags[ci, 3]
+                nc = c_flags[cu, 3]
                 newmask = mask
                 bad_c = -1
                 for c in range(nc):
                     r = 0.0
                     scale = 0.0
                     for j in range(n):
-                        r += c_Kx[ci, c, j] * x[j]
-                        scale += abs(c_Kx[ci, c, j])
+                        r += c_Kx[cu, c, j] * x[j]
+                        scale += abs(c_Kx[cu, c, j])
                     sgn = 0
                     if scale == 0.0:
                         # a cutset of current sources only (a leg node whose devices
@@ -525,10 +532,10 @@ def run_kernel(
                         # selects the device that takes the current over.
                         rdot = 0.0
                         for k in range(m):
-                            r += c_Ku[ci, c, k] * u0[k]
+                            r += c_Ku[cu, c, k] * u0[k]
                             w = omega[in_group[k]]
                             if w != 0.0:
-                                rdot += c_Ku[ci, c, k] * (1j * w * U[k]).real
+                                rdot += c_Ku[cu, c, k] * (1j * w * U[k]).real
                         if abs(r) > 0.5 * i_tol:
                             sgn = 1 if r > 0 else -1
                         elif abs(rdot) * h > 0.5 * i_tol:
@@ -536,15 +543,15 @@ def run_kernel(
                     else:
                         scale = 0.0
                         for j in range(n):
-                            scale += abs(c_Kx[ci, c, j] * x[j])
+                            scale += abs(c_Kx[cu, c, j] * x[j])
                         for k in range(m):
-                            r += c_Ku[ci, c, k] * u0[k]
+                            r += c_Ku[cu, c, k] * u0[k]
                         if abs(r) > i_tol + 1e-9 * scale:
                             sgn = 1 if r > 0 else -1
                     if sgn != 0:
                         found = False
                         for d in range(nd):
-                            if c_cand[ci, c, d] == sgn and _device_allowed(dev_kind, dev_gate, gate, d):
+                            if c_cand[cu, c, d] == sgn and _device_allowed(dev_kind, dev_gate, gate, d):
                                 newmask |= 1 << d
                                 found = True
                         if not found:
@@ -560,7 +567,7 @@ def run_kernel(
                     mask = newmask
                     continue
                 # complementarity: currents of conducting, voltages of blocking devices
-                if fast == 1 and c_flags[ci, 1] == 0:
+                if fast == 1 and c_flags[cu, 1] == 0:
                     # unconstrained: P is the identity; 0.0 + x is exactly what the
                     # product P x gives, +0.0 for a state of -0.0 included
                     for j in range(n):
@@ -569,7 +576,7 @@ def run_kernel(
                     for j in range(n):
                         xt[j] = 0.0
                         for l in range(n):
-                            xt[j] += c_P[ci, j, l] * x[l]
+                            xt[j] += c_P[cu, j, l] * x[l]
                 worst = 0.0
                 wdev = -1
                 if fast == 1:
@@ -577,11 +584,11 @@ def run_kernel(
                     # nonzero terms of the sparse rows in the same order: the same values)
                     for d in range(nd):
                         Q[d] = 0.0
-                    for jj in range(c_kn[ci]):
-                        j = c_kc[ci, jj]
-                        zj = xt[j] if j < n else u0[j - n]
+                    for jj in range(c_kn[cu]):
+                        j = c_kc[cu, jj]
+                        zj = xt[np.uint64(j)] if j < n else u0[np.uint64(j - n)]
                         for d in range(nd):
-                            Q[d] += c_KC[ci, jj, d] * zj
+                            Q[d] += c_KC[cu, jj, d] * zj
                 for d in range(nd):
                     if dev_kind[d] == DEV_SW:
                         continue
@@ -637,10 +644,10 @@ def run_kernel(
                 if ci < 0:
                     hh = config_hash(mask, hs_tab)
                     for _ in range(hs_tab):
-                        if hkeys[hh] == mask:
-                            ci = hvals[hh]
+                        if hkeys[np.uint64(hh)] == mask:
+                            ci = hvals[np.uint64(hh)]
                             break
-                        if hkeys[hh] == -1:
+                        if hkeys[np.uint64(hh)] == -1:
                             break
                         hh = (hh + 1) & (hs_tab - 1)
                     ci_conv = ci
@@ -648,10 +655,10 @@ def run_kernel(
                 if cb < 0:
                     hh = config_hash(mb, hs_tab)
                     for _ in range(hs_tab):
-                        if hkeys[hh] == mb:
-                            cb = hvals[hh]
+                        if hkeys[np.uint64(hh)] == mb:
+                            cb = hvals[np.uint64(hh)]
                             break
-                        if hkeys[hh] == -1:
+                        if hkeys[np.uint64(hh)] == -1:
                             break
                         hh = (hh + 1) & (hs_tab - 1)
                 for k in range(m):
@@ -664,19 +671,20 @@ def run_kernel(
                         break  # (no changed device above d)
                     if (changed >> d) & 1:
                         e = ist[I_EV_N]
-                        ev[e, EV_T] = t
-                        ev[e, EV_DEV] = d
-                        ev[e, EV_KIND] = 1.0 if (mask >> d) & 1 else 2.0
+                        eu = np.uint64(e)
+                        ev[eu, EV_T] = t
+                        ev[eu, EV_DEV] = d
+                        ev[eu, EV_KIND] = 1.0 if (mask >> d) & 1 else 2.0
                         if cb >= 0:
                             # device quantities before the changes: configuration mb at xub
-                            ev[e, EV_IB] = _row(c_sn, c_si, c_sv, cbi, row_dev_i + d, x2, xb_u)
-                            ev[e, EV_VB] = _row(c_sn, c_si, c_sv, cbi, row_dev_v + d, x2, xb_u)
+                            ev[eu, EV_IB] = _row(c_sn, c_si, c_sv, cbi, row_dev_i + d, x2, xb_u)
+                            ev[eu, EV_VB] = _row(c_sn, c_si, c_sv, cbi, row_dev_v + d, x2, xb_u)
                         else:
-                            ev[e, EV_IB] = 0.0
-                            ev[e, EV_VB] = 0.0
-                        ev[e, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
-                        ev[e, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
-                        ev_mask[e] = mask
+                            ev[eu, EV_IB] = 0.0
+                            ev[eu, EV_VB] = 0.0
+                        ev[eu, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
+                        ev[eu, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
+                        ev_mask[eu] = mask
                         ist[I_EV_N] = e + 1
                         ist[I_NEVT] += 1
             ist[I_MASK] = mask
@@ -698,10 +706,10 @@ def run_kernel(
             ci = -1
             hh = config_hash(key, hs_tab)
             for _ in range(hs_tab):
-                if hkeys[hh] == key:
-                    ci = hvals[hh]
+                if hkeys[np.uint64(hh)] == key:
+                    ci = hvals[np.uint64(hh)]
                     break
-                if hkeys[hh] == -1:
+                if hkeys[np.uint64(hh)] == -1:
                     break
                 hh = (hh + 1) & (hs_tab - 1)
             ci_mask = ist[I_MASK]
@@ -722,14 +730,15 @@ def run_kernel(
                     ist[I_EQ_N] = int(eq[0, 0])
                     return ST_REC_FULL
                 rn = ist[I_REC_N]
-                rec[rn, 0] = t
+                ru = np.uint64(rn)
+                rec[ru, 0] = t
                 for p in range(nrec):
-                    rec[rn, 1 + p] = _row(c_sn, c_si, c_sv, ci, rec_rows[p], x, u0)
+                    rec[ru, 1 + p] = _row(c_sn, c_si, c_sv, ci, rec_rows[p], x, u0)
                 nbus = bus.shape[0]
                 for b in range(nbus):
-                    rec[rn, 1 + nrec + b] = bus[b]
+                    rec[ru, 1 + nrec + b] = bus[b]
                 for q in range(ni):
-                    rec[rn, 1 + nrec + nbus + q] = acc[q]
+                    rec[ru, 1 + nrec + nbus + q] = acc[q]
                 ist[I_REC_N] = rn + 1
             ist[I_STARTED] = 1
         if t >= t_end - eps_t:
@@ -849,6 +858,7 @@ def run_kernel(
             continue
 
         # ------------------------------------------------ propagate to the next instant
+        cu = np.uint64(ci)  # (ci >= 0 here; unsigned indices: see _row)
         t_grid = (ist[I_STEP] + 1) * h
         if t_grid > t_end:
             t_grid = t_end
@@ -860,23 +870,23 @@ def run_kernel(
         full = fast == 1 and abs(tau - h) <= eps_t
         if full:
             # full fixed step: precomputed half-step matrices of this configuration
-            ok = f_ok[ci] == 1 and f_h[ci] == h
+            ok = f_ok[cu] == 1 and f_h[cu] == h
             for g in range(ngrp):
-                if f_om[ci, g] != omega[g]:
+                if f_om[cu, g] != omega[g]:
                     ok = False
             if not ok:
-                _build_fast(ci, h, c_lam[ci], c_V[ci], c_Vinv[ci], c_W[ci], in_group, omega, E, G, R,
+                _build_fast(ci, h, c_lam[cu], c_V[cu], c_Vinv[cu], c_W[cu], in_group, omega, E, G, R,
                             f_ok, f_h, f_om, f_Phi, f_Gam)
             for i in range(n):
                 a = 0.0
                 for j in range(n):
-                    a += f_Phi[ci, i, j] * x[j]
+                    a += f_Phi[cu, i, j] * x[j]
                 for k in range(m):
-                    gk = f_Gam[ci, i, k]
+                    gk = f_Gam[cu, i, k]
                     a += gk.real * U[k].real - gk.imag * U[k].imag
                 xm[i] = a
             for k in range(m):
-                rg = Rh[in_group[k]]
+                rg = Rh[np.uint64(in_group[k])]
                 v = cmul(U[k], rg)
                 Uh[k] = v
                 um[k] = v.real
@@ -884,9 +894,9 @@ def run_kernel(
             for i in range(n):
                 a = 0.0
                 for j in range(n):
-                    a += f_Phi[ci, i, j] * xm[j]
+                    a += f_Phi[cu, i, j] * xm[j]
                 for k in range(m):
-                    gk = f_Gam[ci, i, k]
+                    gk = f_Gam[cu, i, k]
                     a += gk.real * Uh[k].real - gk.imag * Uh[k].imag
                 x1[i] = a
         else:
@@ -901,22 +911,22 @@ def run_kernel(
                     wu[g, i] = 0.0
             for k in range(m):
                 uk = U[k]
-                rg = R[in_group[k]]
+                gk = np.uint64(in_group[k])
+                rg = R[gk]
                 v = cmul(uk, rg)
                 Uh[k] = v
                 um[k] = v.real
                 u1[k] = v.real * rg.real - v.imag * rg.imag
                 if uk == 0.0:
                     continue
-                g = in_group[k]
                 for i in range(n):
-                    wu[g, i] += cmul(c_W[ci, i, k], uk)
+                    wu[gk, i] += cmul(c_W[cu, i, k], uk)
             # the eigen-coefficients, only where an input drives the mode (wu != 0: the
             # others are never read) and once per distinct eigenvalue (a symmetric
             # three-phase winding has a repeated one; lam = 0 needs no exponential)
             for i in range(n):
-                li = c_lam[ci, i]
-                if i > 0 and li == c_lam[ci, i - 1]:
+                li = c_lam[cu, i]
+                if i > 0 and li == c_lam[cu, i - 1]:
                     E[i] = E[i - 1]
                     for g in range(ngrp):
                         G[i, g] = G[i - 1, g]
@@ -930,7 +940,7 @@ def run_kernel(
                     e = np.exp(rmul(th, li))
                 E[i] = e
                 # (all groups of a repeated eigenvalue are computed: the copy above needs them)
-                rep = i + 1 < n and c_lam[ci, i + 1] == li
+                rep = i + 1 < n and c_lam[cu, i + 1] == li
                 for g in range(ngrp):
                     if wu[g, i] == 0.0 and not rep:
                         continue
@@ -955,7 +965,7 @@ def run_kernel(
                     ar = 0.0
                     ai = 0.0
                     for j in range(n):
-                        vij = c_Vinv[ci, i, j]
+                        vij = c_Vinv[cu, i, j]
                         xj = x[j] if half == 0 else xm[j]
                         ar += vij.real * xj
                         ai += vij.imag * xj
@@ -969,7 +979,7 @@ def run_kernel(
                 for i in range(n):
                     a = 0.0
                     for j in range(n):
-                        v = c_V[ci, i, j]
+                        v = c_V[cu, i, j]
                         cj = work_c[j]
                         a += v.real * cj.real - v.imag * cj.imag
                     if half == 0:
@@ -978,14 +988,15 @@ def run_kernel(
                         x1[i] = a
         # crossing detection: the devices of this configuration whose checked
         # quantity can change inside a sub-step (c_w), or all devices
-        nwd = c_nw[ci] if fast == 1 else nd
+        nwd = c_nw[cu] if fast == 1 else nd
         mask = ist[I_MASK]
         cross_dev = -1
         t_cross = tau
         have_wu = False
         for iw in range(nwd):
-            d = c_w[ci, iw] if fast == 1 else iw
-            if dev_kind[d] == DEV_SW:
+            d = c_w[cu, iw] if fast == 1 else iw
+            du = np.uint64(d)
+            if dev_kind[du] == DEV_SW:
                 continue
             if (mask >> d) & 1:
                 f1 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x1, u1)
@@ -997,13 +1008,13 @@ def run_kernel(
                 else:
                     continue
             elif _device_allowed(dev_kind, dev_gate, gate, d):
-                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x1, u1) - dev_vf[d]
+                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x1, u1) - dev_vf[du]
                 if f1 > v_tol:
                     # solve on -(v - V_f) so the sign convention is "positive = fine"
-                    f0 = -(_row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[d])
+                    f0 = -(_row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[du])
                     f1 = -f1
                     row = row_dev_v + d
-                    off = dev_vf[d]
+                    off = dev_vf[du]
                     is_v = True
                 else:
                     continue
@@ -1023,25 +1034,27 @@ def run_kernel(
                         uk = U[k]
                         if uk == 0.0:
                             continue
+                        gk = np.uint64(in_group[k])
                         for i in range(n):
-                            wu[in_group[k], i] += c_W[ci, i, k] * uk
+                            wu[gk, i] += c_W[cu, i, k] * uk
                     have_wu = True
                 # the checked row in modal form, written out (no helper calls in the
                 # loop): y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi]
                 #               + sum_k D_rk Re(U_k e^{j w_k s})
-                nx = c_sn[ci, row, 0]
-                nu = c_sn[ci, row, 1]
+                rw = np.uint64(row)
+                nx = c_sn[cu, rw, 0]
+                nu = c_sn[cu, rw, 1]
                 for i in range(n):
                     ar = 0.0
                     ai = 0.0
                     for j in range(n):
-                        vij = c_Vinv[ci, i, j]
+                        vij = c_Vinv[cu, i, j]
                         ar += vij.real * x[j]
                         ai += vij.imag * x[j]
                     E2[i] = complex(ar, ai)
                     b = 0.0j
                     for q in range(nx):
-                        b += rmul(c_sv[ci, row, q], c_V[ci, c_si[ci, row, q], i])
+                        b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
                     work_c[i] = b
                 # safeguarded Newton on the bracket [lo, hi] (the derivative comes with
                 # the modal form: dz_i/ds = lam_i z_i + sum_g wu_gi e^{j w_g s}), regula
@@ -1064,7 +1077,7 @@ def run_kernel(
                     dfs = 0.0
                     fscale = abs(off)  # size of the terms: the rounding floor of f
                     for i in range(n):
-                        li = c_lam[ci, i]
+                        li = c_lam[cu, i]
                         real = li.imag == 0.0
                         if real:
                             er = np.exp(li.real * s)
@@ -1100,13 +1113,16 @@ def run_kernel(
                         fs += cr.real * a.real - cr.imag * a.imag
                         dfs += cr.real * da.real - cr.imag * da.imag
                         fscale += (abs(cr.real) + abs(cr.imag)) * (abs(a.real) + abs(a.imag))
-                    for q in range(nx, nx + nu):
-                        k = c_si[ci, row, q]
-                        rg = R2[in_group[k]]
-                        fs += c_sv[ci, row, q] * (U[k].real * rg.real - U[k].imag * rg.imag)
-                        fscale += abs(c_sv[ci, row, q]) * (abs(U[k].real) + abs(U[k].imag))
+                    for qq in range(nu):
+                        qu = np.uint64(nx + qq)
+                        ku = np.uint64(c_si[cu, rw, qu])
+                        gk = np.uint64(in_group[ku])
+                        rg = R2[gk]
+                        svq = c_sv[cu, rw, qu]
+                        fs += svq * (U[ku].real * rg.real - U[ku].imag * rg.imag)
+                        fscale += abs(svq) * (abs(U[ku].real) + abs(U[ku].imag))
                         # d/ds Re(U e^{j w s}) = -w Im(U e^{j w s})
-                        dfs -= c_sv[ci, row, q] * omega[in_group[k]] * (U[k].real * rg.imag + U[k].imag * rg.real)
+                        dfs -= svq * omega[gk] * (U[ku].real * rg.imag + U[ku].imag * rg.real)
                     if sgn < 0.0:
                         fs = -fs
                         dfs = -dfs
@@ -1153,19 +1169,19 @@ def run_kernel(
         # current over to the device it forward-biases
         cross_con = -1
         flip = 0
-        for c in range(c_flags[ci, 3]):
-            if c_flags[ci, 4 + c] == 0:
+        for c in range(c_flags[cu, 3]):
+            if c_flags[cu, 4 + c] == 0:
                 continue
             r1 = 0.0
             for k in range(m):
-                r1 += c_Ku[ci, c, k] * u1[k]
+                r1 += c_Ku[cu, c, k] * u1[k]
             if abs(r1) <= i_tol:
                 continue
             sgn = 1.0 if r1 > 0.0 else -1.0
             # Illinois on f(s) = i_tol - sgn r(s): f(0) >= 0 > f(tau)
             r0 = 0.0
             for k in range(m):
-                r0 += c_Ku[ci, c, k] * u0[k]
+                r0 += c_Ku[cu, c, k] * u0[k]
             lo, hi, flo, fhi = 0.0, tau, i_tol - sgn * r0, i_tol - abs(r1)
             if flo <= 0.0:
                 sroot = 0.0
@@ -1179,7 +1195,7 @@ def run_kernel(
                     _rotate(U, in_group, R2, U2, u2)
                     fs = 0.0
                     for k in range(m):
-                        fs += c_Ku[ci, c, k] * u2[k]
+                        fs += c_Ku[cu, c, k] * u2[k]
                     fs = i_tol - sgn * fs
                     if fs > 0.0:
                         lo, flo = s, fs
@@ -1216,7 +1232,7 @@ def run_kernel(
             else:
                 ist[I_NZERO] = 0
             tau = t_cross
-            _substep(c_lam[ci], c_V[ci], c_Vinv[ci], c_W[ci], x, U, in_group, omega, tau, E, G, R, wu, work_c,
+            _substep(c_lam[cu], c_V[cu], c_Vinv[cu], c_W[cu], x, U, in_group, omega, tau, E, G, R, wu, work_c,
                      Uh, xm, x1, um, u1)
         # Simpson integrals over [t, t + tau]; only the channels that can be nonzero in
         # this configuration (c_ia), a device row shared by int i and int i^2
@@ -1226,7 +1242,7 @@ def run_kernel(
             # evaluated together column by column -- the same sums in the same order as
             # the sparse rows, in loops over p that vectorise; the start values are the
             # last sub-step's end values within one configuration
-            npk = c_np[ci]
+            npk = c_np[cu]
             reuse = ybuf_ci == ci
             for p in range(npk):
                 if reuse:
@@ -1235,43 +1251,46 @@ def run_kernel(
                     Y0[p] = 0.0
                 Ym[p] = 0.0
                 Y1[p] = 0.0
-            for jj in range(c_nz[ci]):
-                j = c_zc[ci, jj]
+            for jj in range(c_nz[cu]):
+                j = c_zc[cu, jj]
                 if j < n:
-                    z0, zm, z1 = x[j], xm[j], x1[j]
+                    ju = np.uint64(j)
+                    z0, zm, z1 = x[ju], xm[ju], x1[ju]
                 else:
-                    z0, zm, z1 = u0[j - n], um[j - n], u1[j - n]
+                    ju = np.uint64(j - n)
+                    z0, zm, z1 = u0[ju], um[ju], u1[ju]
+                jc = np.uint64(j)
                 if reuse:
                     for p in range(npk):
-                        c = c_IC[ci, j, p]
+                        c = c_IC[cu, jc, p]
                         Ym[p] += c * zm
                         Y1[p] += c * z1
                 else:
                     for p in range(npk):
-                        c = c_IC[ci, j, p]
+                        c = c_IC[cu, jc, p]
                         Y0[p] += c * z0
                         Ym[p] += c * zm
                         Y1[p] += c * z1
             w6 = tau / 6.0
-            for a in range(c_ni[ci]):
-                q = c_ia[ci, a]
-                kq = int_kind[q]
+            for a in range(c_ni[cu]):
+                qc = np.uint64(c_ia[cu, a])
+                kq = int_kind[qc]
                 if kq == 3:
                     # square of a state (inductor current): int_row is the state index
-                    ir = int_row[q]
-                    acc[q] += w6 * (x[ir] * x[ir] + 4.0 * xm[ir] * xm[ir] + x1[ir] * x1[ir])
+                    iru = np.uint64(int_row[qc])
+                    acc[qc] += w6 * (x[iru] * x[iru] + 4.0 * xm[iru] * xm[iru] + x1[iru] * x1[iru])
                     continue
-                p = c_ip[ci, a]
-                ya = Y0[p]
-                ym = Ym[p]
-                yb = Y1[p]
+                pp = np.uint64(c_ip[cu, a])
+                ya = Y0[pp]
+                ym = Ym[pp]
+                yb = Y1[pp]
                 if kq == 0:
-                    acc[q] += w6 * (ya + 4.0 * ym + yb)
+                    acc[qc] += w6 * (ya + 4.0 * ym + yb)
                 elif kq == 1:
-                    acc[q] += w6 * (ya * ya + 4.0 * ym * ym + yb * yb)
+                    acc[qc] += w6 * (ya * ya + 4.0 * ym * ym + yb * yb)
                 else:
-                    kk = int_in[q]
-                    acc[q] += w6 * (ya * u0[kk] + 4.0 * ym * um[kk] + yb * u1[kk])
+                    kku = np.uint64(int_in[qc])
+                    acc[qc] += w6 * (ya * u0[kku] + 4.0 * ym * um[kku] + yb * u1[kku])
             ybuf_ci = ci
         elif ni > 0 and tau > 0.0:
             # general path (the reference of the tests): every channel, its row sparse

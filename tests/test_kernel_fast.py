@@ -384,3 +384,80 @@ def test_packed_complementarity_rows_give_the_sparse_rows_bit_for_bit():
             for jj in range(cache.kn[i]):
                 got += cache.KC[i, jj, d] * z[cache.kc[i, jj]]
             assert got == want, (i, d)
+
+
+def _lc_filter():
+    """A half bridge feeding an LC filter and a resistor: complex eigenvalues."""
+    c = Circuit("lc").add(VoltageSource("Vdc", "p", "0", value=400.0))
+    c.add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c"))
+    for ph in "abc":
+        c.add(Inductor("L" + ph, ph, ph + "f", L=1e-3)).add(Capacitor("C" + ph, ph + "f", "n", C=20e-6))
+        c.add(Resistor("R" + ph, ph + "f", "n", R=10.0))
+    return c, [SPWM3("inv", 10e3, 0.8, 50.0)], ["I(La)", "V(af,n)"]
+
+
+@pytest.mark.parametrize("case", ["conventional", "lc"])
+def test_packed_input_weights_and_real_flag(case):
+    """W's packed nonzero entries (c_Wn, c_Wi, c_Wk, c_Wv) rebuild W exactly, in the
+    order k, i of the kernel's full product; c_real is 1 exactly where V, V^-1 and lam
+    have no imaginary part (every configuration of the drive, some of the LC filter's)."""
+    from pwlsim._simulate import _CACHES
+
+    c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
+    simulate(c, t_end=2e-3, dt=25e-6, controls=ctl, probes=probes)
+    cache = list(_CACHES.values())[-1]
+    n, m = cache.ss.n, cache.ss.m
+    assert cache.count > 3
+    for i in range(cache.count):
+        W = np.zeros((n, m), complex)
+        nw = cache.Wn[i]
+        W[cache.Wi[i, :nw], cache.Wk[i, :nw]] = cache.Wv[i, :nw]
+        np.testing.assert_array_equal(W, cache.W[i])
+        assert nw == np.count_nonzero(cache.W[i])
+        order = cache.Wk[i, :nw] * n + cache.Wi[i, :nw]
+        assert np.all(np.diff(order) > 0)
+        is_real = not (np.any(cache.lam[i].imag) or np.any(cache.V[i].imag) or np.any(cache.Vinv[i].imag))
+        assert cache.real[i] == int(is_real)
+    if case == "conventional":
+        assert np.all(cache.real[:cache.count] == 1)
+        assert cache.Wn[:cache.count].sum() < 0.5 * cache.count * n * m  # the premise: W is sparse
+    else:  # complex eigenvalues where the filter is driven; both paths are exercised
+        assert 0 < cache.real[:cache.count].sum() < cache.count
+
+
+@pytest.mark.parametrize("case", ["conventional", "lc"])
+def test_sparse_and_real_sub_step_equal_the_dense_complex_one_bit_for_bit(case, monkeypatch):
+    """The general sub-step's two fast-path shortcuts -- W U over W's nonzero entries
+    only, and the real-arithmetic propagation of a real decomposition -- give exactly the
+    results of the full complex computation: the tables rewritten to every entry of W
+    (zeros included) and c_real = 0, the run is repeated and compared array by array.
+    (The general path, fast_path=False, does not take them; test_fast_path_matches_*
+    compare it.)"""
+    import pwlsim._simulate as S
+
+    c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
+    kw = dict(t_end=3e-3, dt=25e-6, controls=ctl, probes=probes)
+    S._CACHES.clear()
+    a = simulate(c, **kw)
+    add = S._ConfigCache.add
+
+    def dense_complex(self, mask):
+        cfg = add(self, mask)
+        i = self.count - 1
+        n, m = self.ss.n, self.ss.m
+        kk, ii = np.divmod(np.arange(n * m), n)
+        self.Wn[i] = n * m
+        self.Wi[i, : n * m], self.Wk[i, : n * m], self.Wv[i, : n * m] = ii, kk, self.W[i][ii, kk]
+        self.real[i] = 0
+        return cfg
+
+    monkeypatch.setattr(S._ConfigCache, "add", dense_complex)
+    S._CACHES.clear()
+    b = simulate(c, **kw)
+    S._CACHES.clear()
+    assert a.stats["substeps"] > a.stats["steps"]  # the premise: general sub-steps run
+    for k in ("steps", "substeps", "events", "configurations", "located_crossings"):
+        assert a.stats[k] == b.stats[k], k
+    np.testing.assert_array_equal(a.signals, b.signals)
+    np.testing.assert_array_equal(a.integrals, b.integrals)
+    np.testing.assert_array_equal(a.events, b.events)

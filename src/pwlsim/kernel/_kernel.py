@@ -33,7 +33,9 @@ quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
 values are the last sub-step's end values, the complementarity check evaluates
 every device's checked quantity at once from rows packed over the configuration's
-nonzero columns (``c_KC``; the same values as the sparse rows), an instant where no gate and no
+nonzero columns (``c_KC``; the same values as the sparse rows), ``W U`` runs over W's nonzero
+entries only (``c_Wn``...), a configuration with a real eigen-decomposition (``c_real``)
+propagates in real arithmetic (both bit-identical to the general path), an instant where no gate and no
 bus signal changes skips the consistency iteration, and so does one where only
 gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate
@@ -262,7 +264,7 @@ def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     Returns (float, complex, int) lengths of the 1-D arrays ``wf``, ``wc``, ``wi``;
     the complex 3-D ``wg`` has shape (3, max(n, ngrp), max(n, ngrp)).
     """
-    nf = 5 * m + 4 * n + n_out + ngrp + 3 * ni + nbus + nd
+    nf = 5 * m + 5 * n + n_out + ngrp + 3 * ni + nbus + nd
     nc = 5 * m + 4 * ngrp + 3 * n
     nw = max(max_iter + 1, 1)
     k = max(n, ngrp, 1)
@@ -286,7 +288,8 @@ def run_kernel(
     dev_kind, dev_gate, dev_vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
-    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_W, c_sn, c_si, c_sv, c_P, c_Kx, c_Ku, c_cand,
+    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_real, c_W, c_Wn, c_Wi, c_Wk, c_Wv, c_sn, c_si, c_sv, c_P,
+    c_Kx, c_Ku, c_cand,
     c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
@@ -343,6 +346,8 @@ def run_kernel(
     o += ni
     # the checked quantities of all devices (fast path's complementarity check)
     Q = wf[o:o + nd]
+    o += nd
+    work_r = wf[o:o + n]  # the real path's modal coefficients
     o = 0
     U = wc[o:o + m]
     o += m
@@ -917,10 +922,23 @@ def run_kernel(
                 Uh[k] = v
                 um[k] = v.real
                 u1[k] = v.real * rg.real - v.imag * rg.imag
-                if uk == 0.0:
-                    continue
-                for i in range(n):
-                    wu[gk, i] += cmul(c_W[cu, i, k], uk)
+            if fast == 1:
+                # wu = W U over W's nonzero entries (packed, in the order k, i: each sum
+                # wu[g, i] adds its terms in the order of the full product, whose other
+                # terms are +-0 and leave a sum that starts at +0 unchanged; so do those
+                # of U_k = 0): the general path's values
+                for p in range(c_Wn[cu]):
+                    pu = np.uint64(p)
+                    ku = np.uint64(c_Wk[cu, pu])
+                    wu[np.uint64(in_group[ku]), np.uint64(c_Wi[cu, pu])] += cmul(c_Wv[cu, pu], U[ku])
+            else:
+                for k in range(m):
+                    uk = U[k]
+                    if uk == 0.0:
+                        continue
+                    gk = np.uint64(in_group[k])
+                    for i in range(n):
+                        wu[gk, i] += cmul(c_W[cu, i, k], uk)
             # the eigen-coefficients, only where an input drives the mode (wu != 0: the
             # others are never read) and once per distinct eigenvalue (a symmetric
             # three-phase winding has a repeated one; lam = 0 needs no exponential)
@@ -959,9 +977,30 @@ def run_kernel(
                         G[i, g] = rmul(th, cmul(e, phi1_horner(z)))
                     else:
                         G[i, g] = cdiv(R[g] - e, complex(-li.real, w - li.imag))
+            # fast path: a real decomposition (c_real: V, V^-1 and lam real; every
+            # configuration of the drivetrains) needs only the real parts of the modal
+            # coefficients: the imaginary ones meet V's zero imaginary parts, and V^-1 x
+            # has none. The same products and sums as the complex path, without the terms
+            # that are +-0 there (whose sums start at +0 and are left unchanged by them):
+            # the general path's results, bit for bit
+            real_v = fast == 1 and c_real[cu] == 1
             for half in range(2):
                 # half 0: x -> xm; half 1: xm -> x1 with the inputs advanced by R
                 for i in range(n):
+                    if real_v:
+                        ar = 0.0
+                        for j in range(n):
+                            ar += c_Vinv[cu, i, j].real * (x[j] if half == 0 else xm[j])
+                        cr = ar * E[i].real
+                        for g in range(ngrp):
+                            wgi = wu[g, i]
+                            if wgi == 0.0:
+                                continue
+                            w = wgi if half == 0 else cmul(wgi, R[g])
+                            gg = G[i, g]
+                            cr += gg.real * w.real - gg.imag * w.imag
+                        work_r[i] = cr
+                        continue
                     ar = 0.0
                     ai = 0.0
                     for j in range(n):
@@ -978,10 +1017,14 @@ def run_kernel(
                     work_c[i] = a
                 for i in range(n):
                     a = 0.0
-                    for j in range(n):
-                        v = c_V[cu, i, j]
-                        cj = work_c[j]
-                        a += v.real * cj.real - v.imag * cj.imag
+                    if real_v:
+                        for j in range(n):
+                            a += c_V[cu, i, j].real * work_r[j]
+                    else:
+                        for j in range(n):
+                            v = c_V[cu, i, j]
+                            cj = work_c[j]
+                            a += v.real * cj.real - v.imag * cj.imag
                     if half == 0:
                         xm[i] = a
                     else:
@@ -1030,13 +1073,19 @@ def run_kernel(
                     for g in range(ngrp):
                         for i in range(n):
                             wu[g, i] = 0.0
-                    for k in range(m):
-                        uk = U[k]
-                        if uk == 0.0:
-                            continue
-                        gk = np.uint64(in_group[k])
-                        for i in range(n):
-                            wu[gk, i] += c_W[cu, i, k] * uk
+                    if fast == 1:  # (W's nonzero entries, as in the sub-step)
+                        for p in range(c_Wn[cu]):
+                            pu = np.uint64(p)
+                            ku = np.uint64(c_Wk[cu, pu])
+                            wu[np.uint64(in_group[ku]), np.uint64(c_Wi[cu, pu])] += c_Wv[cu, pu] * U[ku]
+                    else:
+                        for k in range(m):
+                            uk = U[k]
+                            if uk == 0.0:
+                                continue
+                            gk = np.uint64(in_group[k])
+                            for i in range(n):
+                                wu[gk, i] += c_W[cu, i, k] * uk
                     have_wu = True
                 # the checked row in modal form, written out (no helper calls in the
                 # loop): y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi]

@@ -57,7 +57,7 @@ elif bound:
     run = lambda t: B.run_bound(t, dt)
 else:
     run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=spec)
-if len(sys.argv) > 1:  # outside valgrind: compile (and cache) the specialised kernel
+if len(sys.argv) > 1:  # outside valgrind: compile (and cache) the kernel
     run(0.002)
     sys.exit(0)
 run(0.002)  # warm-up: the cached kernel and the configurations
@@ -65,6 +65,10 @@ lib.cg_start()
 run(T)
 lib.cg_stop()
 """
+
+
+_CPU = ("import llvmlite.binding as ll; ll.initialize_native_target(); "
+        "print(ll.get_host_cpu_name(), ll.get_host_cpu_features().flatten())")
 
 
 def _commit():
@@ -100,10 +104,16 @@ def main():
             f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals,
                                 bound=a.bound, case=a.case, spec=a.specialise))
         out = os.path.join(d, "cg.out")
-        env = dict(os.environ, PWLSIM_CACHE_DIR="off")
+        # compiled outside valgrind for the CPU valgrind presents (no AVX-512), into a
+        # private numba cache that the run inside valgrind then loads: the same code as
+        # compiled inside valgrind (which detects that CPU), without the hour it takes there
+        cpu = subprocess.run(["valgrind", "--tool=none", os.path.realpath(sys.executable), "-c", _CPU], check=True,
+                             capture_output=True, text=True).stdout.split()
+        env = dict(os.environ, PWLSIM_CACHE_DIR="off", NUMBA_CACHE_DIR=os.path.join(d, "numba-cache"),
+                   NUMBA_CPU_NAME=cpu[0], NUMBA_CPU_FEATURES=cpu[1])
         if a.specialise:
             env["PWLSIM_CACHE_DIR"] = os.path.join(d, "pwlsim-cache")
-            subprocess.run([sys.executable, script, "compile"], check=True, env=env)
+        subprocess.run([sys.executable, script, "compile"], check=True, env=env)
         # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
         sim = ["--cache-sim=yes", "--branch-sim=yes"] if a.cache_sim else []
         subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}", *sim,

@@ -397,42 +397,30 @@ def _lc_filter():
 
 
 @pytest.mark.parametrize("case", ["conventional", "lc"])
-def test_packed_input_weights_and_real_flag(case):
-    """W's packed nonzero entries (c_Wn, c_Wi, c_Wk, c_Wv) rebuild W exactly, in the
-    order k, i of the kernel's full product; c_real is 1 exactly where V, V^-1 and lam
-    have no imaginary part (every configuration of the drive, some of the LC filter's)."""
+def test_real_decomposition_flag(case):
+    """c_real is 1 exactly where V, V^-1 and lam have no imaginary part: every
+    configuration of the drive, some of the LC filter's."""
     from pwlsim._simulate import _CACHES
 
     c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
     simulate(c, t_end=2e-3, dt=25e-6, controls=ctl, probes=probes)
     cache = list(_CACHES.values())[-1]
-    n, m = cache.ss.n, cache.ss.m
     assert cache.count > 3
     for i in range(cache.count):
-        W = np.zeros((n, m), complex)
-        nw = cache.Wn[i]
-        W[cache.Wi[i, :nw], cache.Wk[i, :nw]] = cache.Wv[i, :nw]
-        np.testing.assert_array_equal(W, cache.W[i])
-        assert nw == np.count_nonzero(cache.W[i])
-        order = cache.Wk[i, :nw] * n + cache.Wi[i, :nw]
-        assert np.all(np.diff(order) > 0)
         is_real = not (np.any(cache.lam[i].imag) or np.any(cache.V[i].imag) or np.any(cache.Vinv[i].imag))
         assert cache.real[i] == int(is_real)
     if case == "conventional":
         assert np.all(cache.real[:cache.count] == 1)
-        assert cache.Wn[:cache.count].sum() < 0.5 * cache.count * n * m  # the premise: W is sparse
     else:  # complex eigenvalues where the filter is driven; both paths are exercised
         assert 0 < cache.real[:cache.count].sum() < cache.count
 
 
 @pytest.mark.parametrize("case", ["conventional", "lc"])
-def test_sparse_and_real_sub_step_equal_the_dense_complex_one_bit_for_bit(case, monkeypatch):
-    """The general sub-step's two fast-path shortcuts -- W U over W's nonzero entries
-    only, and the real-arithmetic propagation of a real decomposition -- give exactly the
-    results of the full complex computation: the tables rewritten to every entry of W
-    (zeros included) and c_real = 0, the run is repeated and compared array by array.
-    (The general path, fast_path=False, does not take them; test_fast_path_matches_*
-    compare it.)"""
+def test_real_sub_step_equals_the_complex_one_bit_for_bit(case, monkeypatch):
+    """The fast path's real-arithmetic propagation of a real decomposition gives exactly
+    the results of the complex computation: with c_real = 0 in every configuration the
+    run is repeated and compared array by array. (The general path, fast_path=False,
+    does not take it; test_fast_path_matches_* compare it.)"""
     import pwlsim._simulate as S
 
     c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
@@ -443,12 +431,7 @@ def test_sparse_and_real_sub_step_equal_the_dense_complex_one_bit_for_bit(case, 
 
     def dense_complex(self, mask):
         cfg = add(self, mask)
-        i = self.count - 1
-        n, m = self.ss.n, self.ss.m
-        kk, ii = np.divmod(np.arange(n * m), n)
-        self.Wn[i] = n * m
-        self.Wi[i, : n * m], self.Wk[i, : n * m], self.Wv[i, : n * m] = ii, kk, self.W[i][ii, kk]
-        self.real[i] = 0
+        self.real[self.count - 1] = 0
         return cfg
 
     monkeypatch.setattr(S._ConfigCache, "add", dense_complex)

@@ -170,13 +170,6 @@ class _ConfigCache:
         # 1 where V, V^-1 and lam are real (exactly: zero imaginary parts), 0 otherwise
         self.real = np.zeros(cap, np.int64)
         self.W = np.zeros((cap, n, m), np.complex128)
-        # W's nonzero entries, packed (fast path: 37 % of W's entries are nonzero in the
-        # drivetrains): Wn[i] of them, entry p is W[i, Wi[i, p], Wk[i, p]] = Wv[i, p], in
-        # the order of the loops "for k: for i", so every sum over k keeps its order
-        self.Wn = np.zeros(cap, np.int64)
-        self.Wi = np.zeros((cap, max(n * m, 1)), np.int64)
-        self.Wk = np.zeros((cap, max(n * m, 1)), np.int64)
-        self.Wv = np.zeros((cap, max(n * m, 1)), np.complex128)
         # the output rows in sparse form for the kernel: per row the counts of
         # nonzero state and input coefficients, their indices and values
         self.sn = np.zeros((cap, no, 2), np.int64)
@@ -218,8 +211,7 @@ class _ConfigCache:
         self.cap = cap
 
     def arrays(self):
-        return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.real, self.W, self.Wn, self.Wi, self.Wk, self.Wv,
-                self.sn, self.si, self.sv, self.P, self.Kx,
+        return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.real, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
                 self.Ku,
                 self.cand, self.nw, self.w, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
                 self.kn, self.kc, self.KC,
@@ -240,10 +232,6 @@ class _ConfigCache:
         self.lam[i], self.V[i], self.Vinv[i], self.W[i] = cfg.lam, cfg.V, cfg.Vinv, cfg.W
         self.real[i] = int(not (np.any(cfg.lam.imag != 0.0) or np.any(cfg.V.imag != 0.0)
                                or np.any(cfg.Vinv.imag != 0.0)))
-        kk, ii = np.nonzero(cfg.W.T)  # (k, i) with k the slower index
-        self.Wn[i] = len(kk)
-        self.Wi[i, : len(kk)], self.Wk[i, : len(kk)] = ii, kk
-        self.Wv[i, : len(kk)] = cfg.W[ii, kk]
         self.P[i] = cfg.P
         self.sn[i], self.si[i], self.sv[i] = _sparse_rows(cfg)
         self.Kx[i, :nc], self.Ku[i, :nc], self.cand[i, :nc] = cfg.Kx, cfg.Ku, cfg.cand

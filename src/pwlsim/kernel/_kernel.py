@@ -33,9 +33,9 @@ quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
 values are the last sub-step's end values, the complementarity check evaluates
 every device's checked quantity at once from rows packed over the configuration's
-nonzero columns (``c_KC``; the same values as the sparse rows), ``W U`` runs over W's nonzero
-entries only (``c_Wn``...), a configuration with a real eigen-decomposition (``c_real``)
-propagates in real arithmetic (both bit-identical to the general path), an instant where no gate and no
+nonzero columns (``c_KC``; the same values as the sparse rows), a configuration with a real
+eigen-decomposition (``c_real``) propagates in real arithmetic (bit-identical to the general
+path), an instant where no gate and no
 bus signal changes skips the consistency iteration, and so does one where only
 gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate
@@ -288,7 +288,7 @@ def run_kernel(
     dev_kind, dev_gate, dev_vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
     row_dev_i, row_dev_v, rec_rows, int_kind, int_row, int_in,
     # configuration cache
-    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_real, c_W, c_Wn, c_Wi, c_Wk, c_Wv, c_sn, c_si, c_sv, c_P,
+    hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_real, c_W, c_sn, c_si, c_sv, c_P,
     c_Kx, c_Ku, c_cand,
     c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
@@ -922,23 +922,13 @@ def run_kernel(
                 Uh[k] = v
                 um[k] = v.real
                 u1[k] = v.real * rg.real - v.imag * rg.imag
-            if fast == 1:
-                # wu = W U over W's nonzero entries (packed, in the order k, i: each sum
-                # wu[g, i] adds its terms in the order of the full product, whose other
-                # terms are +-0 and leave a sum that starts at +0 unchanged; so do those
-                # of U_k = 0): the general path's values
-                for p in range(c_Wn[cu]):
-                    pu = np.uint64(p)
-                    ku = np.uint64(c_Wk[cu, pu])
-                    wu[np.uint64(in_group[ku]), np.uint64(c_Wi[cu, pu])] += cmul(c_Wv[cu, pu], U[ku])
-            else:
-                for k in range(m):
-                    uk = U[k]
-                    if uk == 0.0:
-                        continue
-                    gk = np.uint64(in_group[k])
-                    for i in range(n):
-                        wu[gk, i] += cmul(c_W[cu, i, k], uk)
+            for k in range(m):
+                uk = U[k]
+                if uk == 0.0:
+                    continue
+                gk = np.uint64(in_group[k])
+                for i in range(n):
+                    wu[gk, i] += cmul(c_W[cu, i, k], uk)
             # the eigen-coefficients, only where an input drives the mode (wu != 0: the
             # others are never read) and once per distinct eigenvalue (a symmetric
             # three-phase winding has a repeated one; lam = 0 needs no exponential)
@@ -1073,19 +1063,13 @@ def run_kernel(
                     for g in range(ngrp):
                         for i in range(n):
                             wu[g, i] = 0.0
-                    if fast == 1:  # (W's nonzero entries, as in the sub-step)
-                        for p in range(c_Wn[cu]):
-                            pu = np.uint64(p)
-                            ku = np.uint64(c_Wk[cu, pu])
-                            wu[np.uint64(in_group[ku]), np.uint64(c_Wi[cu, pu])] += c_Wv[cu, pu] * U[ku]
-                    else:
-                        for k in range(m):
-                            uk = U[k]
-                            if uk == 0.0:
-                                continue
-                            gk = np.uint64(in_group[k])
-                            for i in range(n):
-                                wu[gk, i] += c_W[cu, i, k] * uk
+                    for k in range(m):
+                        uk = U[k]
+                        if uk == 0.0:
+                            continue
+                        gk = np.uint64(in_group[k])
+                        for i in range(n):
+                            wu[gk, i] += c_W[cu, i, k] * uk
                     have_wu = True
                 # the checked row in modal form, written out (no helper calls in the
                 # loop): y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi]

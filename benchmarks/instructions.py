@@ -9,7 +9,11 @@ configuration builds are outside it), through valgrind's client requests in a ti
 helper compiled here with ``cc``. Prints JSON: the instructions of the kernel
 (``Dispatcher_call``, inclusive: the numba code and the libm it calls) and of the whole
 measured region (which includes the benchmark's circuit build in ``_worker._simulate``).
-Needs valgrind (with its headers) and a C compiler; takes ~7 min for the default 0.02 s.
+Needs valgrind (with its headers) and a C compiler. The kernel is compiled outside
+valgrind, for the CPU valgrind presents (``NUMBA_CPU_NAME``/``NUMBA_CPU_FEATURES``),
+into a private numba cache the run inside valgrind loads: about 3 min for the default
+0.02 s, 4 min for R2 (``--compile-in-valgrind``, the method of sessions 8-14, compiles
+inside valgrind: 14 and 8-20 min; its counts are 0.5-1.2 % higher for the same code).
 Set ``PYTHONPATH`` to measure another checkout's ``src``. With ``--bound`` the measured
 region runs the hand-written R1 kernel of ``bound_r1.py`` instead (the floor a generated
 kernel could approach; integrals do not apply). ``--case R2``/``R3``: the closed-loop
@@ -88,6 +92,8 @@ def main():
     ap.add_argument("--case", choices=("R1", "R2", "R3"), default="R1")
     ap.add_argument("--specialise", action="store_true", help="settings specialise=True")
     ap.add_argument("--cache-sim", action="store_true", help="simulate the caches and the branch predictor too")
+    ap.add_argument("--compile-in-valgrind", action="store_true",
+                    help="let numba compile inside valgrind (sessions 8-14's method; slow)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     for tool in ("valgrind", "callgrind_annotate", "cc"):
@@ -107,13 +113,18 @@ def main():
         # compiled outside valgrind for the CPU valgrind presents (no AVX-512), into a
         # private numba cache that the run inside valgrind then loads: the same code as
         # compiled inside valgrind (which detects that CPU), without the hour it takes there
-        cpu = subprocess.run(["valgrind", "--tool=none", os.path.realpath(sys.executable), "-c", _CPU], check=True,
-                             capture_output=True, text=True).stdout.split()
-        env = dict(os.environ, PWLSIM_CACHE_DIR="off", NUMBA_CACHE_DIR=os.path.join(d, "numba-cache"),
-                   NUMBA_CPU_NAME=cpu[0], NUMBA_CPU_FEATURES=cpu[1])
+        # (--compile-in-valgrind: the method of sessions 8-14, whose counts are 0.5-1.2 %
+        # higher for the same code, cause not traced: benchmarks/README.md, session 15)
+        env = dict(os.environ, PWLSIM_CACHE_DIR="off")
+        if not a.compile_in_valgrind:
+            cpu = subprocess.run(["valgrind", "--tool=none", os.path.realpath(sys.executable), "-c", _CPU],
+                                 check=True, capture_output=True, text=True).stdout.split()
+            env.update(NUMBA_CACHE_DIR=os.path.join(d, "numba-cache"), NUMBA_CPU_NAME=cpu[0],
+                       NUMBA_CPU_FEATURES=cpu[1])
         if a.specialise:
             env["PWLSIM_CACHE_DIR"] = os.path.join(d, "pwlsim-cache")
-        subprocess.run([sys.executable, script, "compile"], check=True, env=env)
+        if a.specialise or not a.compile_in_valgrind:
+            subprocess.run([sys.executable, script, "compile"], check=True, env=env)
         # the interpreter itself (a pyenv shim would be a shell script, which valgrind follows no further)
         sim = ["--cache-sim=yes", "--branch-sim=yes"] if a.cache_sim else []
         subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}", *sim,
@@ -129,7 +140,8 @@ def main():
     cols = [int(v.replace(",", "")) for v in re.findall(r"([\d,]+) \(\s*[\d.]+%\)", m.group(1))] if m else []
     kernel = cols[0] if cols else None
     events = re.search(r"^Events shown:\s+(.*)$", ann, re.M).group(1).split()
-    row = {"case": a.case, "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else
+    row = {"method": "compiled inside valgrind" if a.compile_in_valgrind else "compiled outside valgrind for its CPU",
+           "case": a.case, "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else
            ("pwlsim, specialised (callgrind)" if a.specialise else "pwlsim (callgrind)"), "t_end": a.t_end, "dt": a.dt, "integrals": (a.integrals and not a.bound) or a.case != "R1",
            "commit": _commit(),
            "kernel_instructions": kernel, "measured_region_instructions": total}

@@ -2,7 +2,8 @@
 """Where the kernel's instructions go, by source line: callgrind on a debug-info build.
 
     python benchmarks/line_profile.py [--case R1|R2|R3] [--t-end T] [--dt DT] [--integrals]
-        [--top 40] [--json OUT.json]
+        [--specialise] [--top 40] [--keep DIR] [--json OUT.json]
+    python benchmarks/line_profile.py --analyse DIR [--src CHECKOUT/src] [--top 40] [--json OUT.json]
 
 :mod:`instructions` counts the kernel as one number: numba's code is generated at run
 time, so valgrind sees neither its symbols nor its lines. This script recovers them.
@@ -22,15 +23,18 @@ time, so valgrind sees neither its symbols nor its lines. This script recovers t
    object's ``.ltext`` section and, through the DWARF line table (``addr2line -i``), to
    its source line and the kernel line it is inlined into. The instructions of calls
    that leave numba's code (libm's ``exp``, ``sincos``) are charged to the line that
-   makes the call.
+   makes the call, and so are those of the small functions the debug build leaves out
+   of line (``cmul``, ``phi1_horner``, ...) where the production build inlines them.
 
-Prints the kernel's instructions by function, by section of ``run_kernel`` (its
-``# ----`` comments) and by line (the top ``--top``), and, for comparison, the total of
-the same run with the production build (no debug info) from :mod:`instructions`' way
-of counting: the difference is what debug info changes in the code. Only the general
-kernel is profiled (the specialised one is generated from the syntax tree, without
-the comments that name the sections). Needs valgrind with its headers, binutils'
-``addr2line`` and a C compiler.
+Prints the kernel's instructions by function, by section of ``run_kernel`` (found by the
+text of its comments: :data:`PARTS`) and by line (the top ``--top``), and, for comparison,
+the total of the same run with the production build (no debug info): the difference is
+what debug info changes in the code. ``--specialise`` profiles the kernel specialised to
+the circuit's structure (:mod:`pwlsim.kernel._specialise`): its lines, in the generated
+module, are mapped back to run_kernel's by pairing the two functions' statements. A copy
+of the profiled sources is kept with the dumps (``--keep DIR``; ``--analyse DIR`` prints
+the report again). Needs valgrind with its headers, binutils' ``addr2line`` and
+``objdump``, and a C compiler.
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SRC = os.path.normpath(os.path.join(HERE, os.pardir, "src", "pwlsim", "kernel", "_kernel.py"))
+KERNEL = os.path.join("pwlsim", "kernel", "_kernel.py")
 
 _C = r"""
 #include <valgrind/callgrind.h>
@@ -78,15 +82,16 @@ import ctypes, json, sys
 sys.path.insert(0, {here!r})
 {hooks}
 import _worker as W
-T, dt, integ, case = {t_end!r}, {dt!r}, {integ!r}, {case!r}
+T, dt, integ, case, spec = {t_end!r}, {dt!r}, {integ!r}, {case!r}, {spec!r}
 if case in ("R2", "R3"):
     from pwlsim import simulate
     from pwlsim.scenario import load_scenario
     from pwlsim.studies import build_conventional, build_dual_inverter
     s = (build_conventional if case == "R2" else build_dual_inverter)(load_scenario())
-    run = lambda t: simulate(s.circuit, t_end=t, dt=dt, controls=s.controls, probes=[s.v_phase_probe])
+    run = lambda t: simulate(s.circuit, t_end=t, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
+                             settings={{"specialise": spec}})
 else:
-    run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=False)
+    run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=spec)
 run(0.002)  # compile or load the kernel, build the configurations
 if sys.argv[1] == "compile":
     sys.exit(0)
@@ -94,7 +99,13 @@ lib = ctypes.CDLL(sys.argv[2])
 lib.cg_start()
 run(T)
 lib.cg_stop()
-from pwlsim.kernel._kernel import run_kernel
+if spec:
+    from pwlsim.kernel import _specialise
+    (run_kernel,) = _specialise._LOADED.values()
+    generated = run_kernel.py_func.__code__.co_filename
+else:
+    from pwlsim.kernel._kernel import run_kernel
+    generated = None
 (ov,) = run_kernel.overloads.values()
 L = ov.library
 obj = getattr(L, "_pwl_object", None)
@@ -103,7 +114,10 @@ if obj is None:
 with open(sys.argv[3], "wb") as f:
     f.write(obj)
 with open(sys.argv[3] + ".json", "w") as f:
-    json.dump({{"symbol": ov.fndesc.llvm_func_name, "address": L.get_pointer_to_function(ov.fndesc.llvm_func_name)}}, f)
+    import os, pwlsim
+    json.dump({{"symbol": ov.fndesc.llvm_func_name, "address": L.get_pointer_to_function(ov.fndesc.llvm_func_name),
+               "src": os.path.dirname(os.path.dirname(os.path.abspath(pwlsim.__file__))),
+               "generated": generated}}, f)
 """
 
 
@@ -232,8 +246,32 @@ def sections(src):
     return parts, funcs
 
 
-def source_line(cache, loc):
+def generated_line_map(generated, kernel_src):
+    """{line of the generated module: line of _kernel.py} for the specialised kernel.
+
+    The generator (:mod:`pwlsim.kernel._specialise`) rewrites expressions of run_kernel's
+    syntax tree and puts its guard statements first, but adds or removes no other
+    statement: the statements of the two functions, in the order of ``ast.walk``, pair up.
+    """
+    import ast
+
+    with open(generated) as f:
+        gen = next(n for n in ast.parse(f.read()).body if isinstance(n, ast.FunctionDef) and n.name == "run_kernel")
+    with open(kernel_src) as f:
+        orig = next(n for n in ast.parse(f.read()).body if isinstance(n, ast.FunctionDef) and n.name == "run_kernel")
+    g_st = [n for n in ast.walk(gen) if isinstance(n, ast.stmt)]
+    o_st = [n for n in ast.walk(orig) if isinstance(n, ast.stmt)]
+    extra = len(gen.body) - len(orig.body)  # the guard
+    guard = set(map(id, gen.body[:extra]))
+    g_st = [n for n in g_st if id(n) not in guard]
+    if len(g_st) != len(o_st) or any(type(a) is not type(b) for a, b in zip(g_st, o_st)):
+        raise SystemExit("line_profile.py: the generated kernel's statements do not pair with run_kernel's")
+    return {a.lineno: b.lineno for a, b in zip(g_st, o_st)}
+
+
+def source_line(cache, loc, real_path=lambda p: p):
     path, _, no = loc.rpartition(":")
+    path = real_path(path)
     try:
         no = int(no)
     except ValueError:
@@ -254,17 +292,20 @@ def main():
     ap.add_argument("--t-end", type=float, default=0.01)
     ap.add_argument("--dt", type=float, default=None, help="default 5e-5 (R1), 25e-6 (R2, R3)")
     ap.add_argument("--integrals", action="store_true", help="R1 with the conduction integrals")
+    ap.add_argument("--specialise", action="store_true", help="the kernel specialised to the structure")
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--keep", default=None, help="directory to keep the object, dump and cache in")
     ap.add_argument("--json", default=None)
     ap.add_argument("--analyse", default=None, metavar="DIR", help="only analyse the dumps kept in DIR by --keep")
+    ap.add_argument("--src", default=None, help="with --analyse: the profiled code's src tree (default DIR/src)")
     a = ap.parse_args()
     if a.analyse:
         dumps = {b: sorted(p for p in os.listdir(a.analyse) if p.startswith(f"cg_{b}.out."))[-1]
                  for b in ("debug", "production")}
         obj = os.path.join(a.analyse, "kernel.o")
+        snap = a.src or os.path.join(a.analyse, "src")
         report = analyse(os.path.join(a.analyse, dumps["debug"]), obj, os.path.join(a.analyse, dumps["production"]),
-                         obj + ".prod", a.top)
+                         obj + ".prod", a.top, snap if os.path.isdir(snap) else None)
         print_report(report)
         if a.json:
             with open(a.json, "w") as f:
@@ -292,8 +333,9 @@ def main():
         script = os.path.join(d, f"run_{build}.py")
         with open(script, "w") as f:
             f.write(_RUN.format(here=HERE, hooks=_HOOKS.format(debug=debug), t_end=a.t_end, dt=dt,
-                                integ=a.integrals, case=a.case))
-        env = dict(os.environ, PWLSIM_CACHE_DIR="off", NUMBA_CACHE_DIR=os.path.join(d, f"numba-{build}"), **cpu_env)
+                                integ=a.integrals, case=a.case, spec=a.specialise))
+        env = dict(os.environ, PWLSIM_CACHE_DIR=os.path.join(d, f"pwlsim-{build}") if a.specialise else "off",
+                   NUMBA_CACHE_DIR=os.path.join(d, f"numba-{build}"), **cpu_env)
         env.pop("NUMBA_DEBUGINFO", None)
         if debug:
             env["NUMBA_DEBUGINFO"] = "1"
@@ -309,7 +351,11 @@ def main():
         if not dumps:
             sys.exit("line_profile.py: callgrind wrote no measured dump")
         result[build] = os.path.join(d, dumps[-1])
-    report = analyse(result["debug"], obj, result["production"], obj + ".prod", a.top)
+    with open(obj + ".json") as f:
+        src = json.load(f)["src"]
+    shutil.copytree(os.path.join(src, "pwlsim"), os.path.join(d, "src", "pwlsim"),
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "data"))
+    report = analyse(result["debug"], obj, result["production"], obj + ".prod", a.top, os.path.join(d, "src"))
     report.update(cpu=cpu[0], case=a.case, t_end=a.t_end, dt=dt, integrals=a.integrals or a.case != "R1", dir=d)
     print_report(report)
     if a.json:
@@ -361,7 +407,19 @@ def charge_to_call_sites(inside, ext, syms, internal, names):
     return moved  # 0 when every call of them came from outside them
 
 
-def analyse(dump, obj, dump_prod, obj_prod, top):
+def analyse(dump, obj, dump_prod, obj_prod, top, snapshot=None):
+    """The report of a debug-build and a production-build dump. ``snapshot``: a copy of
+    the profiled ``src`` tree (the line table names the files where they were; they may
+    have changed since)."""
+    with open(obj + ".json") as f:
+        orig = json.load(f)["src"]
+    SRC = os.path.join(orig, KERNEL)
+    snap = snapshot or orig
+
+    def real_path(path):
+        return os.path.join(snap, os.path.relpath(path, orig)) if path.startswith(orig + os.sep) else path
+
+    real_path_of = real_path
     inside, ext, syms, internal = kernel_total(dump, obj)
     p_inside, p_ext, p_syms, _ = kernel_total(dump_prod, obj_prod)
     total = sum(inside.values()) + sum(ext.values())
@@ -372,17 +430,34 @@ def analyse(dump, obj, dump_prod, obj_prod, top):
     prod_total = sum(p_inside.values()) + sum(p_ext.values())
     # the debug build leaves some small functions (cmul, ...) out of line: charged to their
     # callers, as in the production build
-    dbg_fns = {demangle_short(n) for _, _, n in syms}
+    d_starts = [s[0] for s in syms]
+    dbg_fns = {demangle_short(syms[bisect.bisect_right(d_starts, o) - 1][2]) for o in inside if inside[o]}
     inlined = sorted(f for f in dbg_fns if f not in prod_fn and f.startswith("pwlsim."))
-    residue = charge_to_call_sites(inside, ext, syms, internal, set(inlined))
+    charge_to_call_sites(inside, ext, syms, internal, set(inlined))
     total_after = sum(inside.values()) + sum(ext.values())
     if abs(total_after - total) > 1e-3 * total:
         raise SystemExit(f"line_profile.py: charging calls to their sites moved the total by "
                          f"{total_after - total:,} instructions")
     offs = sorted(set(inside) | set(ext))
     chains = lines_of(obj, offs)
+    with open(obj + ".json") as f:
+        generated = json.load(f).get("generated")
+    if generated:  # the specialised kernel: its lines as run_kernel's in _kernel.py
+        gmap = generated_line_map(generated, real_path_of(SRC))
+        starts_g = sorted(gmap)
+
+        def to_kernel(loc):
+            path, _, no = loc.rpartition(":")
+            if path != generated:
+                return loc
+            if not no.isdigit():
+                return SRC + ":?"
+            k = bisect.bisect_right(starts_g, int(no)) - 1
+            return f"{SRC}:{gmap[starts_g[k]]}" if k >= 0 else SRC + ":?"
+
+        chains = {o: [to_kernel(x) for x in ch] for o, ch in chains.items()}
     starts = [s[0] for s in syms]
-    secs, funcs = sections(SRC)
+    secs, funcs = sections(real_path(SRC))
     sec_starts = [s[0] for s in secs]
     rk = next(f for f in funcs if f[2] == "run_kernel")
     by_fn = collections.Counter()
@@ -390,7 +465,7 @@ def analyse(dump, obj, dump_prod, obj_prod, top):
     by_line = collections.Counter()
     by_site = collections.Counter()
     ext_by_line = collections.Counter()
-    unknown, last_known = 0, None
+    unknown = 0
     for o in offs:
         ir = inside.get(o, 0) + ext.get(o, 0)
         i = bisect.bisect_right(starts, o) - 1
@@ -398,20 +473,17 @@ def analyse(dump, obj, dump_prod, obj_prod, top):
         by_fn[fn] += ir
         chain = chains.get(o) or ["??:0"]
         inner, outer = chain[0], chain[-1]
+        outer_sec = outer
         if outer.endswith(":?") or outer.endswith(":0"):
             unknown += ir
-            if last_known is not None and last_known[0] == i:
-                outer_sec = last_known[1]  # code without a line: the section of the line before it
-            else:
-                outer_sec = outer
-        else:
-            last_known = (i, outer)
-            outer_sec = outer
         by_line[inner] += ir
         by_site[outer] += ir
         ext_by_line[outer] += ext.get(o, 0)
         no = outer_sec.rsplit(":", 1)[-1]
-        if fn.endswith("_kernel.run_kernel") and outer_sec.startswith(SRC + ":") and no.isdigit():
+        in_kernel = fn.endswith(".run_kernel") and not fn.startswith(("cpython.", "cfunc "))
+        if in_kernel and not no.isdigit():
+            by_sec["(run_kernel code without a line in the line table)"] += ir
+        elif in_kernel and outer_sec.startswith(SRC + ":"):
             no = int(no)
             if rk[0] <= no <= rk[1]:
                 by_sec[secs[bisect.bisect_right(sec_starts, no) - 1][1]] += ir
@@ -424,7 +496,7 @@ def analyse(dump, obj, dump_prod, obj_prod, top):
 
     def rows(counter, n):
         return [{"where": k.replace(os.path.dirname(SRC) + "/", ""), "instructions": v,
-                 "share": round(v / total, 4), "source": source_line(cache, k)} for k, v in counter.most_common(n)]
+                 "share": round(v / total, 4), "source": source_line(cache, k, real_path)} for k, v in counter.most_common(n)]
 
     return {"kernel_instructions_debug_build": total, "without_line": unknown,
             "charging_difference": total_after - total,
@@ -443,8 +515,7 @@ def print_report(r):
     print(f"kernel instructions: debug-info build {r['kernel_instructions_debug_build']:,}, "
           f"production build {r['kernel_instructions_production_build']:,}")
     print(f"instructions without a line in the line table: {r['without_line']:,} "
-          f"({100 * r['without_line'] / r['kernel_instructions_debug_build']:.1f} %; charged to the section of "
-          "the line before them)")
+          f"({100 * r['without_line'] / r['kernel_instructions_debug_build']:.1f} %; a section of their own)")
     print("out of line in the debug build only, charged to their call sites: " + ", ".join(r["charged_to_call_sites"]))
     print("\nby function:")
     for x in r["by_function"][:15]:

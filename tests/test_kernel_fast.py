@@ -398,8 +398,8 @@ def _lc_filter():
 
 @pytest.mark.parametrize("case", ["conventional", "lc"])
 def test_real_decomposition_flag(case):
-    """c_real is 1 exactly where V, V^-1 and lam have no imaginary part: every
-    configuration of the drive, some of the LC filter's."""
+    """c_real is 1 exactly where V, V^-1, lam and W = V^-1 B have no imaginary part:
+    every configuration of the drive, some of the LC filter's."""
     from pwlsim._simulate import _CACHES
 
     c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
@@ -407,7 +407,8 @@ def test_real_decomposition_flag(case):
     cache = list(_CACHES.values())[-1]
     assert cache.count > 3
     for i in range(cache.count):
-        is_real = not (np.any(cache.lam[i].imag) or np.any(cache.V[i].imag) or np.any(cache.Vinv[i].imag))
+        is_real = not (np.any(cache.lam[i].imag) or np.any(cache.V[i].imag) or np.any(cache.Vinv[i].imag)
+                       or np.any(cache.W[i].imag))
         assert cache.real[i] == int(is_real)
     if case == "conventional":
         assert np.all(cache.real[:cache.count] == 1)
@@ -415,16 +416,22 @@ def test_real_decomposition_flag(case):
         assert 0 < cache.real[:cache.count].sum() < cache.count
 
 
-@pytest.mark.parametrize("case", ["conventional", "lc"])
+@pytest.mark.parametrize("case", ["conventional", "lc", "r1"])
 def test_real_sub_step_equals_the_complex_one_bit_for_bit(case, monkeypatch):
-    """The fast path's real-arithmetic propagation of a real decomposition gives exactly
-    the results of the complex computation: with c_real = 0 in every configuration the
-    run is repeated and compared array by array. (The general path, fast_path=False,
-    does not take it; test_fast_path_matches_* compare it.)"""
+    """The fast path's real-arithmetic propagation of a real decomposition (the W U
+    products and the half-steps) gives exactly the results of the complex computation:
+    with c_real = 0 in every configuration the run is repeated and compared array by
+    array. R1's back-EMF is a rotating phasor (omega != 0: complex inputs U); the closed
+    loop's inputs are real. (The general path, fast_path=False, does not take it;
+    test_fast_path_matches_* compare it.)"""
     import pwlsim._simulate as S
 
-    c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
-    kw = dict(t_end=3e-3, dt=25e-6, controls=ctl, probes=probes)
+    x0 = None
+    if case == "r1":
+        c, ctl, probes, x0 = _r1()
+    else:
+        c, ctl, probes = _drivetrain("conventional") if case == "conventional" else _lc_filter()
+    kw = dict(t_end=3e-3, dt=25e-6, controls=ctl, probes=probes, x0=x0)
     S._CACHES.clear()
     a = simulate(c, **kw)
     add = S._ConfigCache.add

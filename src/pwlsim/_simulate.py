@@ -167,7 +167,7 @@ class _ConfigCache:
         self.lam = np.zeros((cap, n), np.complex128)
         self.V = np.zeros((cap, n, n), np.complex128)
         self.Vinv = np.zeros((cap, n, n), np.complex128)
-        # 1 where V, V^-1 and lam are real (exactly: zero imaginary parts), 0 otherwise
+        # 1 where V, V^-1, lam and W are real (exactly: zero imaginary parts), 0 otherwise
         self.real = np.zeros(cap, np.int64)
         self.W = np.zeros((cap, n, m), np.complex128)
         # the output rows in sparse form for the kernel: per row the counts of
@@ -231,7 +231,7 @@ class _ConfigCache:
         self.loop[i] = cfg.loop_mask
         self.lam[i], self.V[i], self.Vinv[i], self.W[i] = cfg.lam, cfg.V, cfg.Vinv, cfg.W
         self.real[i] = int(not (np.any(cfg.lam.imag != 0.0) or np.any(cfg.V.imag != 0.0)
-                               or np.any(cfg.Vinv.imag != 0.0)))
+                               or np.any(cfg.Vinv.imag != 0.0) or np.any(cfg.W.imag != 0.0)))
         self.P[i] = cfg.P
         self.sn[i], self.si[i], self.sv[i] = _sparse_rows(cfg)
         self.Kx[i, :nc], self.Ku[i, :nc], self.cand[i, :nc] = cfg.Kx, cfg.Ku, cfg.cand

@@ -452,6 +452,7 @@ def run_kernel(
             mask = ist[I_MASK]
             nseen = 0
             converged = False
+            q_ok = False  # Q holds the converged configuration's checked quantities
             short_mask = -1  # a voltage loop broken by turning gated transistors off
             n_it = max_iter
             it = 0
@@ -592,6 +593,10 @@ def run_kernel(
                     for jj in range(c_kn[cu]):
                         j = c_kc[cu, jj]
                         zj = xt[np.uint64(j)] if j < n else u0[np.uint64(j - n)]
+                        if zj == 0.0:
+                            # its products are +-0: they leave every sum, started at +0,
+                            # as it is (an input switched off, a state at zero)
+                            continue
                         for d in range(nd):
                             Q[d] += c_KC[cu, jj, d] * zj
                 for d in range(nd):
@@ -611,6 +616,7 @@ def run_kernel(
                                 worst, wdev = v_d, d
                 if newmask == mask:
                     converged = True
+                    q_ok = fast == 1
                     ci_conv = ci
                     for j in range(n):
                         x[j] = xt[j]
@@ -687,8 +693,18 @@ def run_kernel(
                         else:
                             ev[eu, EV_IB] = 0.0
                             ev[eu, EV_VB] = 0.0
-                        ev[eu, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
-                        ev[eu, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
+                        # after: the iteration's checked quantity (fast path: the packed
+                        # row, the sparse row's value) is the current of a conducting
+                        # device and the voltage of a blocking one
+                        on = (mask >> d) & 1
+                        if q_ok and on == 1 and dev_kind[d] != DEV_SW:
+                            ev[eu, EV_IA] = Q[d]
+                        else:
+                            ev[eu, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
+                        if q_ok and on == 0 and dev_kind[d] != DEV_SW:
+                            ev[eu, EV_VA] = Q[d]
+                        else:
+                            ev[eu, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
                         ev_mask[eu] = mask
                         ist[I_EV_N] = e + 1
                         ist[I_NEVT] += 1
@@ -922,13 +938,22 @@ def run_kernel(
                 Uh[k] = v
                 um[k] = v.real
                 u1[k] = v.real * rg.real - v.imag * rg.imag
+            # fast path: a real decomposition (c_real, below) has W = V^-1 B real too, and
+            # W_ik U_k is then the two products of W's real part (the terms of W's zero
+            # imaginary part are +-0, which leave wu's sums, started at +0, unchanged)
+            real_v = fast == 1 and c_real[cu] == 1
             for k in range(m):
                 uk = U[k]
                 if uk == 0.0:
                     continue
                 gk = np.uint64(in_group[k])
-                for i in range(n):
-                    wu[gk, i] += cmul(c_W[cu, i, k], uk)
+                if real_v:
+                    for i in range(n):
+                        wr = c_W[cu, i, k].real
+                        wu[gk, i] += complex(wr * uk.real, wr * uk.imag)
+                else:
+                    for i in range(n):
+                        wu[gk, i] += cmul(c_W[cu, i, k], uk)
             # the eigen-coefficients, only where an input drives the mode (wu != 0: the
             # others are never read) and once per distinct eigenvalue (a symmetric
             # three-phase winding has a repeated one; lam = 0 needs no exponential)
@@ -973,7 +998,6 @@ def run_kernel(
             # has none. The same products and sums as the complex path, without the terms
             # that are +-0 there (whose sums start at +0 and are left unchanged by them):
             # the general path's results, bit for bit
-            real_v = fast == 1 and c_real[cu] == 1
             for half in range(2):
                 # half 0: x -> xm; half 1: xm -> x1 with the inputs advanced by R
                 for i in range(n):

@@ -3,7 +3,7 @@
 
     PYTHONPATH=<checkout A>/src python benchmarks/identity.py dump A.npz [--specialise]
     PYTHONPATH=<checkout B>/src python benchmarks/identity.py dump B.npz [--specialise]
-    python benchmarks/identity.py compare A.npz B.npz
+    python benchmarks/identity.py compare A.npz B.npz [--ignore-zero-integrals]
 
 ``dump`` runs R1 (0.02 s at 50 us without the integrals and at 1 us with them), R2 and
 R3 (the closed-loop drivetrains at the 50 kW point, 0.05 s at 25 us, loss integrals on),
@@ -12,6 +12,11 @@ structure too, and saves every array of each result (samples, events, their
 configurations, integrals, final state) and every number of its ``stats`` and
 ``energy`` (but the wall time) to one ``.npz``. ``compare`` prints the entries that
 differ in shape, type or any bit, and exits non-zero if one does.
+
+``--ignore-zero-integrals`` compares the integrals without their channels that are zero
+throughout, for a change that removes such channels (session 16: a sine source without
+a DC offset lost its DC input column, whose power channel ``int_p(src)#col`` was zero);
+every other channel, in order, and every other array must still be equal bit for bit.
 
 A kernel change meant to change no result (issue 7's speed work) is checked with it
 before its instruction counts are worth anything. Give each checkout its own
@@ -66,7 +71,13 @@ def dump(path, specialise):
     print(f"{len(out)} entries -> {path}")
 
 
-def compare(pa, pb):
+def _nonzero_columns(v):
+    """The integral columns (channels) that are not zero throughout, and how many were."""
+    keep = np.any(v != 0.0, axis=0)
+    return v[:, keep], int(np.count_nonzero(~keep))
+
+
+def compare(pa, pb, ignore_zero_integrals=False):
     a, b = np.load(pa), np.load(pb)
     ka, kb = set(a.files), set(b.files)
     bad = sorted(ka ^ kb)
@@ -74,6 +85,12 @@ def compare(pa, pb):
         print(f"only in {'A' if k in ka else 'B'}: {k}")
     for k in sorted(ka & kb):
         x, y = a[k], b[k]
+        if ignore_zero_integrals and k.endswith(".integrals") and x.ndim == 2 and y.ndim == 2:
+            # a change that removes channels zero throughout (the DC input of a sine
+            # source without offset): the other channels must be equal, bit for bit
+            (x, zx), (y, zy) = _nonzero_columns(x), _nonzero_columns(y)
+            if zx != zy:
+                print(f"zero channels: {k} {zx} / {zy}")
         if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes():
             bad.append(k)
             print(f"differs: {k} {x.dtype}{x.shape} / {y.dtype}{y.shape}")
@@ -90,11 +107,13 @@ def main():
     c = sub.add_parser("compare")
     c.add_argument("a")
     c.add_argument("b")
+    c.add_argument("--ignore-zero-integrals", action="store_true",
+                   help="compare the integrals without their channels that are zero throughout")
     a = ap.parse_args()
     if a.cmd == "dump":
         dump(a.out, a.specialise)
         return 0
-    return compare(a.a, a.b)
+    return compare(a.a, a.b, a.ignore_zero_integrals)
 
 
 if __name__ == "__main__":

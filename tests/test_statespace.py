@@ -235,6 +235,26 @@ def test_state_space_matrices_of_rlc_by_hand():
     assert not cfg.constrained and not cfg.fallback
 
 
+def test_input_columns_of_the_sources():
+    # Input 0 is the constant one; a DC source has its value's column, a sine source
+    # its rotating phasor's and, only with a DC offset, a DC column (a zero offset
+    # would be an input that is zero throughout: every loop over the inputs would
+    # carry it for terms that are all zero).
+    c = Circuit("cols").add(VoltageSource("Vdc", "a", "0", value=0.0))
+    c.add(VoltageSource("Vs", "b", "0", waveform="sine", amplitude=2.0, frequency=50.0))
+    c.add(VoltageSource("Vo", "c", "0", value=1.5, waveform="sine", amplitude=2.0, frequency=50.0))
+    for node in "abc":
+        c.add(Resistor("R" + node, node, "0", R=1.0))
+    ss = StateSpaceModel(c.compile())
+    kinds = {ss.net.prims[k].name: [ss.inputs[col]["kind"] for col in cols] for k, cols in ss.src_cols.items()}
+    assert kinds == {"Vdc": ["dc"], "Vs": ["sine"], "Vo": ["dc", "sine"]}
+    assert ss.m == 5 and ss.inputs[0]["kind"] == "one"
+    r = simulate(c, t_end=0.02, dt=1e-4, probes=["I(Rb)", "I(Rc)"])
+    t = r.t
+    np.testing.assert_allclose(r["I(Rb)"], 2.0 * np.sin(2 * np.pi * 50.0 * t), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r["I(Rc)"], 1.5 + 2.0 * np.sin(2 * np.pi * 50.0 * t), rtol=0, atol=1e-12)
+
+
 def test_constrained_configuration_keeps_a_well_conditioned_basis():
     # Regression: star-connected RL load with leg c blocking -> two inductor-cutset
     # constraints (i_c = 0 and i_a + i_b + i_c = 0). Diagonalising the projected

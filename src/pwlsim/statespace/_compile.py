@@ -181,7 +181,9 @@ class StateSpaceModel:
                 cols.append(len(self.inputs))
                 self.inputs.append({"kind": "signal", "prim": k, "group": 0, "value": p.value, "signal": net.signals.index(p.signal),
                                     "amp": 0.0, "omega": 0.0, "phase": 0.0})
-            else:
+            elif p.waveform != "sine" or p.value != 0.0:
+                # (a sine without a DC offset has no DC column: an input that is zero
+                # throughout would cost every loop over the inputs, for terms that are 0)
                 cols.append(len(self.inputs))
                 self.inputs.append({"kind": "dc", "prim": k, "group": 0, "value": p.value, "amp": 0.0, "omega": 0.0, "phase": 0.0})
             if p.waveform == "sine" and p.speed_signal:

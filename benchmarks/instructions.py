@@ -62,9 +62,9 @@ elif bound:
 else:
     run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=spec)
 if len(sys.argv) > 1:  # outside valgrind: compile (and cache) the kernel
-    run(0.002)
+    run({warm!r})
     sys.exit(0)
-run(0.002)  # warm-up: the cached kernel and the configurations
+run({warm!r})  # warm-up: the cached kernel and the configurations
 lib.cg_start()
 run(T)
 lib.cg_stop()
@@ -94,6 +94,10 @@ def main():
     ap.add_argument("--cache-sim", action="store_true", help="simulate the caches and the branch predictor too")
     ap.add_argument("--compile-in-valgrind", action="store_true",
                     help="let numba compile inside valgrind (sessions 8-14's method; slow)")
+    ap.add_argument("--warm-up", type=float, default=0.002,
+                    help="simulated seconds of the warm-up run before the measured one (default 0.002, the "
+                         "sessions' setting); as long as --t-end, every configuration is built in the warm-up "
+                         "and the measured run does not return to Python to add one")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     for tool in ("valgrind", "callgrind_annotate", "cc"):
@@ -108,7 +112,7 @@ def main():
         script = os.path.join(d, "run.py")
         with open(script, "w") as f:
             f.write(_RUN.format(here=HERE, lib=lib, t_end=a.t_end, dt=a.dt, integ=a.integrals,
-                                bound=a.bound, case=a.case, spec=a.specialise))
+                                bound=a.bound, case=a.case, spec=a.specialise, warm=a.warm_up))
         out = os.path.join(d, "cg.out")
         # compiled outside valgrind for the CPU valgrind presents (no AVX-512), into a
         # private numba cache that the run inside valgrind then loads: the same code as
@@ -142,7 +146,7 @@ def main():
     events = re.search(r"^Events shown:\s+(.*)$", ann, re.M).group(1).split()
     row = {"method": "compiled inside valgrind" if a.compile_in_valgrind else "compiled outside valgrind for its CPU",
            "case": a.case, "tool": "bound (hand-written R1 kernel, callgrind)" if a.bound else
-           ("pwlsim, specialised (callgrind)" if a.specialise else "pwlsim (callgrind)"), "t_end": a.t_end, "dt": a.dt, "integrals": (a.integrals and not a.bound) or a.case != "R1",
+           ("pwlsim, specialised (callgrind)" if a.specialise else "pwlsim (callgrind)"), "t_end": a.t_end, "dt": a.dt, "warm_up": a.warm_up, "integrals": (a.integrals and not a.bound) or a.case != "R1",
            "commit": _commit(),
            "kernel_instructions": kernel, "measured_region_instructions": total}
     if a.cache_sim:

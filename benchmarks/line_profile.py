@@ -92,7 +92,7 @@ if case in ("R2", "R3"):
                              settings={{"specialise": spec}})
 else:
     run = lambda t: W._simulate("R1", t, dt, integrals=integ, specialise=spec)
-run(0.002)  # compile or load the kernel, build the configurations
+run({warm!r})  # compile or load the kernel, build the configurations
 if sys.argv[1] == "compile":
     sys.exit(0)
 lib = ctypes.CDLL(sys.argv[2])
@@ -293,6 +293,10 @@ def main():
     ap.add_argument("--dt", type=float, default=None, help="default 5e-5 (R1), 25e-6 (R2, R3)")
     ap.add_argument("--integrals", action="store_true", help="R1 with the conduction integrals")
     ap.add_argument("--specialise", action="store_true", help="the kernel specialised to the structure")
+    ap.add_argument("--warm-up", type=float, default=0.002,
+                    help="simulated seconds of the warm-up run (default 0.002); as long as --t-end, the profiled "
+                         "run adds no configuration (no returns to Python, whose per-call costs a short run "
+                         "overstates)")
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--keep", default=None, help="directory to keep the object, dump and cache in")
     ap.add_argument("--json", default=None)
@@ -333,7 +337,7 @@ def main():
         script = os.path.join(d, f"run_{build}.py")
         with open(script, "w") as f:
             f.write(_RUN.format(here=HERE, hooks=_HOOKS.format(debug=debug), t_end=a.t_end, dt=dt,
-                                integ=a.integrals, case=a.case, spec=a.specialise))
+                                integ=a.integrals, case=a.case, spec=a.specialise, warm=a.warm_up))
         env = dict(os.environ, PWLSIM_CACHE_DIR=os.path.join(d, f"pwlsim-{build}") if a.specialise else "off",
                    NUMBA_CACHE_DIR=os.path.join(d, f"numba-{build}"), **cpu_env)
         env.pop("NUMBA_DEBUGINFO", None)
@@ -356,7 +360,8 @@ def main():
     shutil.copytree(os.path.join(src, "pwlsim"), os.path.join(d, "src", "pwlsim"),
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "data"))
     report = analyse(result["debug"], obj, result["production"], obj + ".prod", a.top, os.path.join(d, "src"))
-    report.update(cpu=cpu[0], case=a.case, t_end=a.t_end, dt=dt, integrals=a.integrals or a.case != "R1", dir=d)
+    report.update(cpu=cpu[0], case=a.case, t_end=a.t_end, dt=dt, warm_up=a.warm_up, integrals=a.integrals or a.case != "R1",
+                  dir=d)
     print_report(report)
     if a.json:
         with open(a.json, "w") as f:

@@ -386,6 +386,30 @@ def test_packed_complementarity_rows_give_the_sparse_rows_bit_for_bit():
             assert got == want, (i, d)
 
 
+def test_low_bit_compiled_and_plain():
+    """The event loop's bit scan (_low_bit: LLVM's cttz compiled, integer arithmetic
+    as plain Python) gives the index of a mask's lowest set bit, and visiting the bits
+    by it (mask &= mask - 1) finds each set bit once, in ascending order."""
+    from numba import njit
+
+    from pwlsim.kernel._kernel import _low_bit
+
+    @njit
+    def bits(mask):
+        out = []
+        while mask != 0:
+            out.append(_low_bit(mask))
+            mask &= mask - 1
+        return out
+
+    masks = [1, 2, 3, 0b101000, 1 << 17, (1 << 40) | (1 << 3), (1 << 62) | 1]
+    for m in masks:
+        want = [d for d in range(64) if (m >> d) & 1]
+        assert bits(np.int64(m)) == want, m
+        assert bits.py_func(np.int64(m)) == want, m
+        assert _low_bit(m) == want[0]
+
+
 def _lc_filter():
     """A half bridge feeding an LC filter and a resistor: complex eigenvalues."""
     c = Circuit("lc").add(VoltageSource("Vdc", "p", "0", value=400.0))

@@ -48,7 +48,9 @@ passes the scratch arrays (:func:`scratch_sizes`).
 """
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic, overload
 
 from ._blocks import block_sample
 from ._propagate import apply_coef, cdiv, cis, cmul, coef, fast_coef, input_wu, phi1_horner, phi1_real, rmul
@@ -141,6 +143,34 @@ def _lookup(hkeys, hvals, mask):
             return -1
         h = (h + 1) & (hs - 1)
     return -1
+
+
+def _low_bit(mask):
+    """Index of the lowest set bit of a nonzero integer mask.
+
+    Compiled, LLVM's ``cttz`` (one instruction; :func:`_cttz`); as plain Python
+    (``NUMBA_DISABLE_JIT=1``), the same by integer arithmetic.
+    """
+    mask = int(mask)
+    return (mask & -mask).bit_length() - 1
+
+
+@intrinsic
+def _cttz(typingctx, mask):
+    if mask != types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+
+    return types.int64(types.int64), codegen
+
+
+@overload(_low_bit)
+def _low_bit_jit(mask):
+    if mask == types.int64:
+        return lambda mask: _cttz(mask)
+    return None
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -677,37 +707,38 @@ def run_kernel(
                 for j in range(n):
                     x2[j] = xub[j]
                 cbi = max(cb, 0)
-                for d in range(nd):
-                    if (changed >> d) == 0:
-                        break  # (no changed device above d)
-                    if (changed >> d) & 1:
-                        e = ist[I_EV_N]
-                        eu = np.uint64(e)
-                        ev[eu, EV_T] = t
-                        ev[eu, EV_DEV] = d
-                        ev[eu, EV_KIND] = 1.0 if (mask >> d) & 1 else 2.0
-                        if cb >= 0:
-                            # device quantities before the changes: configuration mb at xub
-                            ev[eu, EV_IB] = _row(c_sn, c_si, c_sv, cbi, row_dev_i + d, x2, xb_u)
-                            ev[eu, EV_VB] = _row(c_sn, c_si, c_sv, cbi, row_dev_v + d, x2, xb_u)
-                        else:
-                            ev[eu, EV_IB] = 0.0
-                            ev[eu, EV_VB] = 0.0
-                        # after: the iteration's checked quantity (fast path: the packed
-                        # row, the sparse row's value) is the current of a conducting
-                        # device and the voltage of a blocking one
-                        on = (mask >> d) & 1
-                        if q_ok and on == 1 and dev_kind[d] != DEV_SW:
-                            ev[eu, EV_IA] = Q[d]
-                        else:
-                            ev[eu, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
-                        if q_ok and on == 0 and dev_kind[d] != DEV_SW:
-                            ev[eu, EV_VA] = Q[d]
-                        else:
-                            ev[eu, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
-                        ev_mask[eu] = mask
-                        ist[I_EV_N] = e + 1
-                        ist[I_NEVT] += 1
+                rest = changed
+                while rest != 0:
+                    # the changed devices in ascending order, by their bits
+                    d = _low_bit(rest)
+                    rest &= rest - 1
+                    e = ist[I_EV_N]
+                    eu = np.uint64(e)
+                    ev[eu, EV_T] = t
+                    ev[eu, EV_DEV] = d
+                    ev[eu, EV_KIND] = 1.0 if (mask >> d) & 1 else 2.0
+                    if cb >= 0:
+                        # device quantities before the changes: configuration mb at xub
+                        ev[eu, EV_IB] = _row(c_sn, c_si, c_sv, cbi, row_dev_i + d, x2, xb_u)
+                        ev[eu, EV_VB] = _row(c_sn, c_si, c_sv, cbi, row_dev_v + d, x2, xb_u)
+                    else:
+                        ev[eu, EV_IB] = 0.0
+                        ev[eu, EV_VB] = 0.0
+                    # after: the iteration's checked quantity (fast path: the packed
+                    # row, the sparse row's value) is the current of a conducting
+                    # device and the voltage of a blocking one
+                    on = (mask >> d) & 1
+                    if q_ok and on == 1 and dev_kind[d] != DEV_SW:
+                        ev[eu, EV_IA] = Q[d]
+                    else:
+                        ev[eu, EV_IA] = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
+                    if q_ok and on == 0 and dev_kind[d] != DEV_SW:
+                        ev[eu, EV_VA] = Q[d]
+                    else:
+                        ev[eu, EV_VA] = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0)
+                    ev_mask[eu] = mask
+                    ist[I_EV_N] = e + 1
+                    ist[I_NEVT] += 1
             ist[I_MASK] = mask
             ist[I_MASK_BEFORE] = mask
             ist[I_PENDING] = 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import signal
@@ -17,6 +18,7 @@ from ._errors import CircuitError, Interrupted, ParameterError, SimulationError
 from .circuit import Circuit, Netlist
 from .control._pwm import ControlBlock
 from .kernel import _kernel as K
+from .kernel._compiler import check_disjoint
 from .kernel._kernel import config_slot, run_kernel
 from .result import Result, ResultWriter
 from .statespace import DEV_SW, StateSpaceModel
@@ -318,6 +320,8 @@ class _ConfigCache:
 #: it visited before, instead of returning to Python for each (~90 returns per R1 run)
 _CACHES: OrderedDict = OrderedDict()
 _CACHES_MAX = 16
+#: run_kernel's parameter names (the messages of check_disjoint)
+_KERNEL_PARAMS = tuple(inspect.signature(getattr(run_kernel, "py_func", run_kernel)).parameters)
 _compile_mod._clear_hooks.append(_CACHES.clear)
 
 
@@ -693,8 +697,9 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 rec_sub=int(st.record_substeps), n=n, n_out=ss.n_out, ngrp=len(omega)))
         wall0 = time.perf_counter()
         signals.check()
+        checked = ()  # the array arguments last found disjoint (kept: their ids stay theirs)
         while True:
-            status = kernel(
+            args = (
                 ss.dev_kind, ss.dev_gate, ss.dev_Vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,
                 ss.row_dev_i, ss.row_dev_v, rec_rows, int_kind, int_row, int_in,
                 cache.hkeys, cache.hvals, *cache.arrays(),
@@ -705,6 +710,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                 rec, ev, ev_mask,
                 wf, wc, wi, wg,
             )
+            # the kernel's array arguments are noalias (kernel._compiler): checked again
+            # whenever one of them is another array (a grown store, a moved window)
+            arrays = [a for a in args if isinstance(a, np.ndarray)]
+            if len(checked) != len(arrays) or any(a is not b for a, b in zip(arrays, checked)):
+                check_disjoint(arrays, [k for k, a in zip(_KERNEL_PARAMS, args) if isinstance(a, np.ndarray)])
+                checked = arrays
+            status = kernel(*args)
             signals.check()
             if status == K.ST_INIT:
                 x_init = x.copy()

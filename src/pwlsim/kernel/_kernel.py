@@ -53,6 +53,7 @@ from numba import njit, types
 from numba.extending import intrinsic, overload
 
 from ._blocks import block_sample
+from ._compiler import KernelCompiler
 from ._propagate import apply_coef, cdiv, cis, cmul, coef, fast_coef, input_wu, phi1_horner, phi1_real, rmul
 
 # ---- status codes
@@ -312,7 +313,7 @@ def _build_fast(ci, h, lam, V, Vinv, W, in_group, omega, E, G, R, f_ok, f_h, f_o
     f_ok[ci] = 1
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, pipeline_class=KernelCompiler)
 def run_kernel(
     # model
     dev_kind, dev_gate, dev_vf, in_group, in_kind, in_amp, in_phase, in_value, in_signal,

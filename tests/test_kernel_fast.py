@@ -384,6 +384,13 @@ def test_packed_complementarity_rows_give_the_sparse_rows_bit_for_bit():
             for jj in range(cache.kn[i]):
                 got += cache.KC[i, jj, d] * z[cache.kc[i, jj]]
             assert got == want, (i, d)
+    # the rows are padded to whole vectors (check_lanes), with zeros the kernel sums but
+    # never reads
+    from pwlsim.kernel._kernel import check_lanes
+
+    assert [check_lanes(nd) for nd in (0, 1, 4, 5, 17, 25)] == [4, 4, 4, 8, 20, 28]
+    assert cache.KC.shape[2] == check_lanes(ss.nd) >= ss.nd
+    assert not cache.KC[:, :, ss.nd:].any()
 
 
 def test_low_bit_compiled_and_plain():

@@ -201,7 +201,7 @@ class _ConfigCache:
         # coefficient, evaluated for all devices at once (loops over d that vectorise)
         self.kn = np.zeros(cap, np.int64)
         self.kc = np.zeros((cap, n + m), np.int64)
-        self.KC = np.zeros((cap, n + m, max(nd, 1)))
+        self.KC = np.zeros((cap, n + m, K.check_lanes(nd)))  # (the padding stays zero)
         self.f_ok = np.zeros(cap, np.int64)
         self.f_h = np.zeros(cap)
         self.f_om = np.zeros((cap, ngrp))

@@ -289,13 +289,25 @@ def _gates_only_quiet(c_flags, dev_kind, dev_gate, dev_vf, c_sn, c_si, c_sv, ci,
     return True
 
 
+def check_lanes(nd):
+    """Lanes of the complementarity check's packed rows (``c_KC``'s last axis, ``Q``):
+    the ``nd`` devices rounded up to a multiple of 4, at least 4.
+
+    Whole vectors of 4 doubles (AVX2; two per AVX-512 vector), so that the compiled
+    loop over them needs no scalar remainder: without the padding, LLVM's SLP
+    vectoriser packed R3's 25 devices with shuffles and inserts (session 17,
+    ``benchmarks/README.md``). The kernel computes the same number (``nq``).
+    """
+    return max(4, (nd + 3) // 4 * 4)
+
+
 def scratch_sizes(n, m, nd, n_out, ngrp, ni, max_iter, nbus):
     """Sizes of the kernel's scratch arrays (allocated once by the caller).
 
     Returns (float, complex, int) lengths of the 1-D arrays ``wf``, ``wc``, ``wi``;
     the complex 3-D ``wg`` has shape (3, max(n, ngrp), max(n, ngrp)).
     """
-    nf = 5 * m + 5 * n + n_out + ngrp + 3 * ni + nbus + nd
+    nf = 5 * m + 5 * n + n_out + ngrp + 3 * ni + nbus + check_lanes(nd)
     nc = 5 * m + 4 * ngrp + 3 * n
     nw = max(max_iter + 1, 1)
     k = max(n, ngrp, 1)
@@ -336,6 +348,7 @@ def run_kernel(
     n = x.shape[0]
     m = in_group.shape[0]
     nd = dev_kind.shape[0]
+    nq = max(4, (nd + 3) // 4 * 4)  # check_lanes(nd), written out (a constant when nd is)
     n_out = c_sn.shape[1]
     hs_tab = hkeys.shape[0]
     nb = blk_kind.shape[0]
@@ -376,8 +389,8 @@ def run_kernel(
     Y1 = wf[o:o + ni]
     o += ni
     # the checked quantities of all devices (fast path's complementarity check)
-    Q = wf[o:o + nd]
-    o += nd
+    Q = wf[o:o + nq]
+    o += nq
     work_r = wf[o:o + n]  # the real path's modal coefficients
     o = 0
     U = wc[o:o + m]
@@ -619,7 +632,9 @@ def run_kernel(
                 if fast == 1:
                     # every device's checked quantity at once, from the packed rows (the
                     # nonzero terms of the sparse rows in the same order: the same values)
-                    for d in range(nd):
+                    # (over nq >= nd lanes, a multiple of 4: whole vectors, no remainder;
+                    # the padding's coefficients are zero and its sums never read)
+                    for d in range(nq):
                         Q[d] = 0.0
                     for jj in range(c_kn[cu]):
                         j = c_kc[cu, jj]
@@ -628,7 +643,7 @@ def run_kernel(
                             # its products are +-0: they leave every sum, started at +0,
                             # as it is (an input switched off, a state at zero)
                             continue
-                        for d in range(nd):
+                        for d in range(nq):
                             Q[d] += c_KC[cu, jj, d] * zj
                 for d in range(nd):
                     if dev_kind[d] == DEV_SW:

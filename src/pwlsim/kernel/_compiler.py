@@ -24,8 +24,8 @@ fully unrolled loops over the devices; ``benchmarks/README.md``).
 numba reads ``config.SLP_VECTORIZE`` when it builds each LLVM pass pipeline, and
 keeps a value set in its config module as long as no ``NUMBA_*`` variable of the
 environment changes; compilation holds numba's global compiler lock, so the value
-set here is seen by this compilation only (and by the callees compiled inside it,
-whose code is optimised again as part of the kernel's module).
+set here is seen by this compilation only (and by the callees compiled inside it;
+every callee's code is linked into the kernel's module and optimised again with it).
 """
 
 from __future__ import annotations

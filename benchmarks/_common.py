@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import resource
+import time
 
 import numpy as np
 
@@ -170,6 +171,49 @@ def window_metrics(t, y, ta, tb, f1):
 
 def rel(a, b):
     return abs(a - b) / abs(b)
+
+
+#: The timed runs of a benchmark row: at least this many, after one warm-up run ...
+MIN_REPEATS = 3
+#: ... and repeated until they add up to at least this much wall time [s].
+MIN_TIMED_S = 1.0
+
+
+def timed_repeats(run, min_repeats=MIN_REPEATS, min_total_s=MIN_TIMED_S):
+    """Call ``run()`` until it has run ``min_repeats`` times and ``min_total_s`` has passed.
+
+    The protocol of timeit's autorange, for runs of a few milliseconds: session 18
+    found a 0.1 s R1 run (about 7 ms) taking 8-33 ms in the first dozen runs after a
+    process's warm-up and then settling (the host's clock ramping and the caches
+    filling), so a median of three was a median of the transient. With the time
+    budget the median is the steady state; runs longer than ``min_total_s / min_repeats``
+    are timed ``min_repeats`` times, as before.
+
+    Parameters
+    ----------
+    run : callable
+        Called with no arguments; returns whatever the caller keeps.
+    min_repeats : int
+        Fewest timed calls.
+    min_total_s : float
+        Least total wall time of the timed calls [s].
+
+    Returns
+    -------
+    walls : list of float
+        Wall time of each call [s], in order.
+    last
+        What the last call returned (only the last is kept, so a long row's results
+        do not pile up in its peak RSS).
+    """
+    if min_repeats < 1:
+        raise ValueError(f"min_repeats must be >= 1, got {min_repeats}")
+    walls, last = [], None
+    while len(walls) < min_repeats or sum(walls) < min_total_s:
+        t0 = time.perf_counter()
+        last = run()
+        walls.append(time.perf_counter() - t0)
+    return walls, last
 
 
 def peak_rss_mb():

@@ -138,7 +138,8 @@ def accuracy_dense(t, y, ref):
 
 # ------------------------------------------------------------------ tasks
 def task_pwlsim(a):
-    """Timed pwlsim runs: one warm-up (cold_wall_s), then `repeats`, median."""
+    """Timed pwlsim runs: one warm-up (cold_wall_s), then >= `repeats` adding up to
+    >= `min_timed_s` (``_common.timed_repeats``); the row's wall is their median."""
     case, t_end, dt, rep = a["case"], a["t_end"], a["dt"], a.get("repeats", 3)
     t_imp = time.perf_counter()
     import pwlsim  # noqa: F401
@@ -149,25 +150,32 @@ def task_pwlsim(a):
     spec = a.get("specialise", False)
     r, cold, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
     walls, kern, cpus, builds = [], [], [], []
-    for _ in range(rep):
+
+    def one():
         c0 = time.process_time()
         r, w, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
         cpus.append(time.process_time() - c0)
         walls.append(w)
         builds.append(_BUILD[0])
         kern.append(r.stats["wall_time_s"] - _BUILD[0])
+        return r
+
+    _, r = C.timed_repeats(one, rep, a.get("min_timed_s", C.MIN_TIMED_S))
     wall = statistics.median(walls)
+    n = len(walls)
     st = dict(r.stats)
     tool = "pwlsim" if integ else "pwlsim (integrals off)"
     if spec:
         tool = tool[:-1] + ", specialised)" if tool.endswith(")") else tool + " (specialised)"
     row = _row(case, tool,
-               f"dt={dt:g} s, t_end={t_end:g} s, median of {rep} (after 1 warm-up), "
+               f"dt={dt:g} s, t_end={t_end:g} s, median of {n} (after 1 warm-up; repeated until "
+               f">= {rep} runs and >= {a.get('min_timed_s', C.MIN_TIMED_S):g} s), "
                "simulate() wall incl. configuration build and result assembly"
                + ("" if integ else "; conduction integrals off (waveforms only)")
                + ("; kernel specialised to the circuit's structure (settings specialise=True; cold_wall_s "
                   "includes its compilation)" if spec else ""), t_end, wall, st,
-               cold_wall_s=cold, import_s=t_imp, walls_s=walls,
+               cold_wall_s=cold, import_s=t_imp, walls_s=walls, repeats=n, wall_min_s=min(walls),
+               wall_first3_median_s=statistics.median(walls[:3]),
                kernel_wall_s=statistics.median(kern), kernel_wall_min_s=min(kern),
                config_build_s=statistics.median(builds), configs_built=_BUILD[1],
                cpu_s=statistics.median(cpus), sim_s_per_cpu_s=t_end / statistics.median(cpus),

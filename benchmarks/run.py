@@ -6,9 +6,11 @@ Usage::
     python benchmarks/run.py --json OUT.json [--quick]
 
 Every timed case runs in a fresh subprocess (``_worker.py``), so its peak RSS
-(``ru_maxrss``) is its own; timings are medians of >= 3 repeats after a warm-up
+(``ru_maxrss``) is its own; timings are medians of the runs after a warm-up
 run (``cold_wall_s`` is the warm-up: the first call in a fresh process, numba
-cache loaded from disk). The true cold start (empty numba cache: JIT compile
+cache loaded from disk), repeated until there are >= 3 and they add up to >= 1 s
+(``_common.timed_repeats``; ``wall_first3_median_s`` keeps the median of the first
+three, the protocol before session 18). The true cold start (empty numba cache: JIT compile
 included) and the warm start (second process, cache populated; total process
 wall time including interpreter start-up and import) are separate rows. All
 subprocesses share one private ``NUMBA_CACHE_DIR`` in a temporary directory,
@@ -311,7 +313,8 @@ def main(argv=None):
     # ---- R2 / R3: both drivetrains in closed loop at 50 kW, loss integrals on
     t_cl = 0.2 if quick else 1.0
     log(f"R2/R3 closed loop, {t_cl} s")
-    R.script("closed_loop.py", ["--t-end", str(t_cl)] + ([] if quick else ["--specialise"]))
+    for case in ("R2", "R3"):  # one process each, so each row's peak RSS is its own
+        R.script("closed_loop.py", ["--case", case, "--t-end", str(t_cl)] + ([] if quick else ["--specialise"]))
 
     # ---- R4: whole EPA cycles at switching level, both drivetrains (see cycle_switching.py)
     if args.no_r4:

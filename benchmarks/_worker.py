@@ -74,7 +74,8 @@ def _timed_config_cache():
     S._ConfigCache.add = add
 
 
-def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True, specialise=False):
+def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True, specialise=False,
+              record_substeps=False):
     from pwlsim import simulate
 
     _timed_config_cache()
@@ -85,7 +86,7 @@ def _simulate(case, t_end, dt, decimation=1, probes=None, integrals=True, specia
     pr = probes or pr
     t0 = time.perf_counter()
     r = simulate(c, t_end=t_end, dt=dt, controls=ctl, probes=pr, x0=x0, decimation=decimation,
-                 settings={"integrals": integrals, "specialise": specialise})
+                 settings={"integrals": integrals, "specialise": specialise, "record_substeps": record_substeps})
     return r, time.perf_counter() - t0, f1
 
 
@@ -148,12 +149,13 @@ def task_pwlsim(a):
     load0 = os.getloadavg()[0]
     integ = a.get("integrals", True)
     spec = a.get("specialise", False)
-    r, cold, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
+    sub = a.get("record_substeps", False)
+    r, cold, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec, record_substeps=sub)
     walls, kern, cpus, builds = [], [], [], []
 
     def one():
         c0 = time.process_time()
-        r, w, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec)
+        r, w, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec, record_substeps=sub)
         cpus.append(time.process_time() - c0)
         walls.append(w)
         builds.append(_BUILD[0])
@@ -167,13 +169,17 @@ def task_pwlsim(a):
     tool = "pwlsim" if integ else "pwlsim (integrals off)"
     if spec:
         tool = tool[:-1] + ", specialised)" if tool.endswith(")") else tool + " (specialised)"
+    if sub:
+        tool = tool[:-1] + ", sub-step record)" if tool.endswith(")") else tool + " (sub-step record)"
     row = _row(case, tool,
                f"dt={dt:g} s, t_end={t_end:g} s, median of {n} (after 1 warm-up; repeated until "
                f">= {rep} runs and >= {a.get('min_timed_s', C.MIN_TIMED_S):g} s), "
                "simulate() wall incl. configuration build and result assembly"
                + ("" if integ else "; conduction integrals off (waveforms only)")
                + ("; kernel specialised to the circuit's structure (settings specialise=True; cold_wall_s "
-                  "includes its compilation)" if spec else ""), t_end, wall, st,
+                  "includes its compilation)" if spec else "")
+               + ("; every sub-step end recorded (settings record_substeps=True: each switching instant "
+                  "and located crossing, besides the grid points)" if sub else ""), t_end, wall, st,
                cold_wall_s=cold, import_s=t_imp, walls_s=walls, repeats=n, wall_min_s=min(walls),
                wall_first3_median_s=statistics.median(walls[:3]),
                kernel_wall_s=statistics.median(kern), kernel_wall_min_s=min(kern),
@@ -190,7 +196,20 @@ def task_pwlsim(a):
     except Exception:  # pragma: no cover
         pass
     row["kernel_us_per_substep"] = statistics.median(kern) / max(1, st["substeps"]) * 1e6
-    if a.get("ref"):
+    if a.get("ref") and sub:
+        # the record's instants are the kernel's own (switching instants, not on the
+        # reference grid): measured as the peers are, the record linearly interpolated
+        # onto the dense reference grid; the simulation error and the interpolation's
+        # together, so both pairs of fields hold these (dense) errors
+        ref = _load_ref(a["ref"])
+        acc = accuracy_dense(r.t, r[ref["probe"].item()], ref)
+        row.update(acc)
+        row["i1_rel_err_dense"], row["ripple_rel_err_dense"] = acc["i1_rel_err"], acc["ripple_rel_err"]
+        row["record_rows"] = int(len(r.t))
+        row["settings"] += (f"; accuracy of {ref['probe'].item()} over [{float(ref['ta']):.6g}, {float(ref['tb']):.6g}] s "
+                            f"({int(ref['K'])} whole periods): the record ({len(r.t)} rows) linearly interpolated onto "
+                            f"the {REF_GRID:g} s grid of {ref['label'].item()}, as the peers are measured")
+    elif a.get("ref"):
         ref = _load_ref(a["ref"])
         row.update(accuracy_same_instants(r.t, r[ref["probe"].item()], ref))
         row["settings"] += (f"; accuracy of {ref['probe'].item()} over [{float(ref['ta']):.6g}, {float(ref['tb']):.6g}] s "

@@ -291,6 +291,15 @@ def main(argv=None):
         R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
                  "integrals": False, "specialise": True})
 
+    # ---- the same with every sub-step end in the record (record_substeps=True): the record
+    # holds every switching instant, so a step of one carrier period gives a dense waveform
+    # (accuracy measured as the peers' is: the record interpolated onto the reference grid)
+    for dt in ([] if quick else [5e-5]):
+        for spec in (False, True):
+            log(f"R1 pwlsim dt={dt:g}, integrals off, sub-step record" + (", specialised" if spec else ""))
+            R.spawn({"task": "pwlsim", "case": "R1", "t_end": 0.1, "dt": dt, "repeats": rep, "ref": ref("R1"),
+                     "integrals": False, "specialise": spec, "record_substeps": True})
+
     # ---- the same with the default (multi-threaded) OpenBLAS
     if not args.default_blas_threads and not quick:
         log("R1 dt=1e-6 and warm start with default BLAS threads")
@@ -381,6 +390,12 @@ def peers_ngspice(R, ref, quick, rep):
     # pwlsim on the same (matched) circuits, same windows, and at full length for the per-second figures
     R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": r1_T, "dt": 1e-6, "repeats": rep, "ref": ref("R1m")})
     R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": 0.1, "dt": 1e-6, "repeats": rep})
+    # and pwlsim's fastest dense-record setting: one step per carrier period, every sub-step
+    # end recorded, waveforms only (ngspice computes no loss integrals), specialised kernel
+    fast = {"dt": 5e-5, "integrals": False, "specialise": True, "record_substeps": True}
+    if not quick:
+        R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": r1_T, "repeats": rep, "ref": ref("R1m"), **fast})
+        R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": 0.1, "repeats": rep, **fast})
     if not quick:
         R.spawn({"task": "pwlsim", "case": "HB-match", "t_end": hb_T, "dt": 1e-6, "repeats": rep, "ref": ref("HBm")})
         R.spawn({"task": "pwlsim", "case": "HB-match", "t_end": 1.0, "dt": 1e-6, "repeats": rep})
@@ -515,7 +530,9 @@ def summarise(rows):
         for key, f1, f2 in (("", "i1_rel_err", "ripple_rel_err"),
                             ("_own_samples", "i1_rel_err_dense", "ripple_rel_err_dense")):
             ok = [r for r in rows if r.get("case") == "R1" and r.get("sim_s") == 0.1
-                  and r.get("tool") in ("pwlsim", "pwlsim (integrals off)", "pwlsim (integrals off, specialised)")
+                  and r.get("tool") in ("pwlsim", "pwlsim (integrals off)", "pwlsim (integrals off, specialised)",
+                                        "pwlsim (integrals off, sub-step record)",
+                                        "pwlsim (integrals off, specialised, sub-step record)")
                   and r.get(f1) is not None
                   and r[f1] <= TARGETS["i1_rel_err"] and r[f2] <= TARGETS["ripple_rel_err"]]
             if ok:
@@ -550,6 +567,21 @@ def summarise(rows):
             d["matched_dt_max"] = fastest["dt_max"]
             d["ratio_at_matched_accuracy"] = (fastest["wall_s"] / fastest["sim_s"]) / per_pw
             d["target_10000x"] = d["ratio_at_matched_accuracy"] >= TARGETS["ngspice_ratio"]
+        # the same against pwlsim's fastest setting whose record meets the accuracy on the window
+        fast_tool = "pwlsim (integrals off, specialised, sub-step record)"
+        pw_w = _pick(rows, case, fast_tool, dt=5e-5, sim_s=0.02)
+        pw_f = _pick(rows, case, fast_tool, dt=5e-5, sim_s=0.1)
+        if ok and pw_w and pw_f and pw_w.get("i1_rel_err") is not None:
+            d["pwlsim_fastest_tool"] = fast_tool + ", dt=5e-05"
+            d["pwlsim_fastest_i1_rel_err"] = pw_w["i1_rel_err"]
+            d["pwlsim_fastest_ripple_rel_err"] = pw_w["ripple_rel_err"]
+            acc_ok = (pw_w["i1_rel_err"] <= TARGETS["i1_rel_err"] and pw_w["ripple_rel_err"] <= TARGETS["ripple_rel_err"])
+            d["pwlsim_fastest_meets_accuracy"] = acc_ok
+            if acc_ok:
+                per_f = pw_f["wall_s"] / pw_f["sim_s"]
+                d["pwlsim_fastest_wall_per_sim_s"] = per_f
+                d["ratio_at_matched_accuracy_fastest_pwlsim"] = (fastest["wall_s"] / fastest["sim_s"]) / per_f
+                d["target_10000x_fastest_pwlsim"] = d["ratio_at_matched_accuracy_fastest_pwlsim"] >= TARGETS["ngspice_ratio"]
         s[f"ngspice_{case}"] = d
     for case in ("R2", "R3"):
         cl = [r for r in rows if r.get("case") == case and isinstance(r.get("settings"), dict)

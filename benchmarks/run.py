@@ -447,6 +447,9 @@ def peers_motulator(R, ref, quick, rep):
     log("motulator: reference for the regular-asymmetric-sampling R1 (pwlsim dt=50 ns)")
     R.spawn({"task": "reference", "case": "R1-regasym", "t_end": T, "dt": 5e-8, "span": span, "out": ref("R1ra")})
     R.spawn({"task": "pwlsim", "case": "R1-regasym", "t_end": T, "dt": 1e-6, "repeats": rep, "ref": ref("R1ra")})
+    if not quick:  # pwlsim's fastest dense-record setting (see peers_ngspice), the same accuracy measure
+        R.spawn({"task": "pwlsim", "case": "R1-regasym", "t_end": T, "dt": 5e-5, "repeats": rep, "ref": ref("R1ra"),
+                 "integrals": False, "specialise": True, "record_substeps": True})
     log(f"motulator R1 {T} s")
     out = os.path.join(R.tmp, "motulator.npz")
     try:
@@ -611,6 +614,10 @@ def summarise(rows):
     p = _pick(rows, "R1-regasym", "pwlsim")
     if m and p and m.get("wall_s"):
         s["motulator_ratio"] = (m["wall_s"] / m["sim_s"]) / (p["wall_s"] / p["sim_s"])
+        pf = _pick(rows, "R1-regasym", "pwlsim (integrals off, specialised, sub-step record)")
+        if pf and pf.get("i1_rel_err") is not None and pf["i1_rel_err"] <= TARGETS["i1_rel_err"] \
+                and pf["ripple_rel_err"] <= TARGETS["ripple_rel_err"]:
+            s["motulator_ratio_fastest_pwlsim"] = (m["wall_s"] / m["sim_s"]) / (pf["wall_s"] / pf["sim_s"])
     return s
 
 

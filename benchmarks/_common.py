@@ -179,7 +179,7 @@ MIN_REPEATS = 3
 MIN_TIMED_S = 1.0
 
 
-def timed_repeats(run, min_repeats=MIN_REPEATS, min_total_s=MIN_TIMED_S):
+def timed_repeats(run, min_repeats=MIN_REPEATS, min_total_s=MIN_TIMED_S, inner_wall=False):
     """Call ``run()`` until it has run ``min_repeats`` times and ``min_total_s`` has passed.
 
     The protocol of timeit's autorange, for runs of a few milliseconds: session 18
@@ -192,11 +192,17 @@ def timed_repeats(run, min_repeats=MIN_REPEATS, min_total_s=MIN_TIMED_S):
     Parameters
     ----------
     run : callable
-        Called with no arguments; returns whatever the caller keeps.
+        Called with no arguments; returns whatever the caller keeps, or, with
+        ``inner_wall``, a pair ``(wall_s, output)``.
     min_repeats : int
         Fewest timed calls.
     min_total_s : float
-        Least total wall time of the timed calls [s].
+        Least total wall time of the timed calls [s]: of the walls returned, so the
+        rule and the reported walls are the same numbers.
+    inner_wall : bool
+        ``run`` times itself (say, ``simulate()`` alone, without building the circuit
+        around it) and returns ``(wall_s, output)``; those walls are the ones returned
+        and summed. Otherwise each call is timed whole.
 
     Returns
     -------
@@ -210,9 +216,15 @@ def timed_repeats(run, min_repeats=MIN_REPEATS, min_total_s=MIN_TIMED_S):
         raise ValueError(f"min_repeats must be >= 1, got {min_repeats}")
     walls, last = [], None
     while len(walls) < min_repeats or sum(walls) < min_total_s:
-        t0 = time.perf_counter()
-        last = run()
-        walls.append(time.perf_counter() - t0)
+        if inner_wall:
+            w, last = run()
+        else:
+            t0 = time.perf_counter()
+            last = run()
+            w = time.perf_counter() - t0
+        if not w > 0.0:
+            raise ValueError(f"a timed run reported a wall of {w!r} s; walls must be > 0")
+        walls.append(w)
     return walls, last
 
 

@@ -127,6 +127,14 @@ def accuracy_dense(t, y, ref):
     """Errors of a peer's output, linearly interpolated onto the reference grid."""
     ta, tb, f1 = float(ref["ta"]), float(ref["tb"]), float(ref["f1"])
     tr = ref["t"]
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.shape != y.shape or not np.all(np.diff(t) >= 0.0):
+        raise ValueError("accuracy_dense: t must be 1-D, non-decreasing and as long as y")
+    if not (t[0] <= ta and t[-1] >= tb - 1e-9):
+        raise ValueError(f"accuracy_dense: the record [{t[0]:g}, {t[-1]:g}] s does not cover the "
+                         f"window [{ta:g}, {tb:g}] s")
+    # at a repeated instant (a switching event) np.interp takes the later sample; the
+    # probes measured here are inductor currents, continuous there, so both agree
     yi = np.interp(tr, t, y)
     A, R = C.window_metrics(tr, yi, ta, tb, f1)
     w = (tr >= ta) & (tr <= tb)
@@ -151,18 +159,19 @@ def task_pwlsim(a):
     spec = a.get("specialise", False)
     sub = a.get("record_substeps", False)
     r, cold, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec, record_substeps=sub)
-    walls, kern, cpus, builds = [], [], [], []
+    del r  # the warm-up's result is not kept through the timed runs (their peak RSS)
+    kern, cpus, builds = [], [], []
 
     def one():
         c0 = time.process_time()
         r, w, f1 = _simulate(case, t_end, dt, integrals=integ, specialise=spec, record_substeps=sub)
         cpus.append(time.process_time() - c0)
-        walls.append(w)
         builds.append(_BUILD[0])
         kern.append(r.stats["wall_time_s"] - _BUILD[0])
-        return r
+        return w, r
 
-    _, r = C.timed_repeats(one, rep, a.get("min_timed_s", C.MIN_TIMED_S))
+    # the stopping rule sums the same simulate() walls that the row reports
+    walls, r = C.timed_repeats(one, rep, a.get("min_timed_s", C.MIN_TIMED_S), inner_wall=True)
     wall = statistics.median(walls)
     n = len(walls)
     st = dict(r.stats)
@@ -277,7 +286,8 @@ def task_ngspice(a):
             "PWL with the exact natural-sampling edges" if fam == "R1" else "PULSE with the exact PWM edges")
     t, y = out[probe]
     row = _row(case, "ngspice", f"ngspice-39 batch, max step {dt_max:g} s, t_end={t_end:g} s (instead of the "
-               f"benchmark's full length; per-second figures scale linearly), netlist: {writer}"
+               f"benchmark's full length; per-second figures are wall / t_end, and the ngspice-timing rows show "
+               f"them growing with t_end), netlist: {writer}"
                + (f" [{err}]" if err else "") + "; METHOD=gear MAXORD=2 RELTOL=1e-4; wall = whole ngspice process "
                f"(parse + analysis + wrdata); accuracy of {probe} over [{float(ref['ta']):.6g}, {float(ref['tb']):.6g}] s "
                f"({int(ref['K'])} periods), output interpolated onto the {REF_GRID:g} s grid, vs {ref['label'].item()}",

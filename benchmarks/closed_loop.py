@@ -5,7 +5,9 @@ loss integrals on; prints JSON rows (simulated seconds per wall second).
 
 Each row's wall is the median of timed runs after a warm-up, repeated until there are
 >= 3 and they add up to >= 1 s (``_common.timed_repeats``); ``walls_s`` lists them.
-Without ``--case`` both cases run in this one process (the peak RSS is then that of both).
+Each row's ``peak_rss_MB`` is the process's peak so far (the rows before it included);
+without ``--case`` both cases run in this one process (the peak RSS is then that of both).
+Each row has its own untimed warm-up run at its step (its configurations built).
 
 With ``--specialise`` each case also runs at dt = 25 us with the kernel specialised to
 its structure (``settings={"specialise": True}``); ``compile_s`` is that kernel's first
@@ -58,6 +60,7 @@ def main():
                 return simulate(s.circuit, t_end=a.t_end, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
                                 decimation=10 if dt < 5e-6 else 1, settings={"specialise": spec})
 
+            run()  # warm-up at this row's step: its configurations built, not timed
             walls, r = C.timed_repeats(run)
             w = statistics.median(walls)
             extra.update(walls_s=walls, repeats=len(walls), wall_min_s=min(walls),

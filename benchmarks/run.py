@@ -393,9 +393,11 @@ def peers_ngspice(R, ref, quick, rep):
     # and pwlsim's fastest dense-record setting: one step per carrier period, every sub-step
     # end recorded, waveforms only (ngspice computes no loss integrals), specialised kernel
     fast = {"dt": 5e-5, "integrals": False, "specialise": True, "record_substeps": True}
-    if not quick:
-        R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": r1_T, "repeats": rep, "ref": ref("R1m"), **fast})
-        R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": 0.1, "repeats": rep, **fast})
+    if not quick:  # and with the general kernel (no compilation for the structure)
+        for sp in (True, False):
+            kw = {**fast, "specialise": sp}
+            R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": r1_T, "repeats": rep, "ref": ref("R1m"), **kw})
+            R.spawn({"task": "pwlsim", "case": "R1-match", "t_end": 0.1, "repeats": rep, **kw})
     if not quick:
         R.spawn({"task": "pwlsim", "case": "HB-match", "t_end": hb_T, "dt": 1e-6, "repeats": rep, "ref": ref("HBm")})
         R.spawn({"task": "pwlsim", "case": "HB-match", "t_end": 1.0, "dt": 1e-6, "repeats": rep})
@@ -448,8 +450,9 @@ def peers_motulator(R, ref, quick, rep):
     R.spawn({"task": "reference", "case": "R1-regasym", "t_end": T, "dt": 5e-8, "span": span, "out": ref("R1ra")})
     R.spawn({"task": "pwlsim", "case": "R1-regasym", "t_end": T, "dt": 1e-6, "repeats": rep, "ref": ref("R1ra")})
     if not quick:  # pwlsim's fastest dense-record setting (see peers_ngspice), the same accuracy measure
-        R.spawn({"task": "pwlsim", "case": "R1-regasym", "t_end": T, "dt": 5e-5, "repeats": rep, "ref": ref("R1ra"),
-                 "integrals": False, "specialise": True, "record_substeps": True})
+        for sp in (True, False):
+            R.spawn({"task": "pwlsim", "case": "R1-regasym", "t_end": T, "dt": 5e-5, "repeats": rep, "ref": ref("R1ra"),
+                     "integrals": False, "specialise": sp, "record_substeps": True})
     log(f"motulator R1 {T} s")
     out = os.path.join(R.tmp, "motulator.npz")
     try:
@@ -562,29 +565,44 @@ def summarise(rows):
         per_pw = pw["wall_s"] / pw["sim_s"]
         ok = [r for r in ng if r["i1_rel_err"] <= TARGETS["i1_rel_err"] and r["ripple_rel_err"] <= TARGETS["ripple_rel_err"]]
         one = [r for r in ng if r.get("dt_max") == 1e-6]
-        d = {"pwlsim_wall_per_sim_s": per_pw}
+        # ngspice runs only the accuracy window's length (its cost per simulated second grows
+        # with the length: the ngspice-timing rows); pwlsim's per-second figure is taken from
+        # its full-length run (fixed costs spread over 5x the time), and, as a second figure,
+        # from its run over the same window ("_same_window"): the two bracket the ratio
+        d = {"pwlsim_wall_per_sim_s": per_pw, "ngspice_sim_s": ng[0]["sim_s"], "pwlsim_sim_s": pw["sim_s"]}
+        pw_win = _pick(rows, case, "pwlsim", dt=1e-6, sim_s=ng[0]["sim_s"])
         if one:
             d["ratio_at_1us"] = (one[0]["wall_s"] / one[0]["sim_s"]) / per_pw
         if ok:
             fastest = min(ok, key=lambda r: r["wall_s"] / r["sim_s"])
+            per_ng = fastest["wall_s"] / fastest["sim_s"]
             d["matched_dt_max"] = fastest["dt_max"]
-            d["ratio_at_matched_accuracy"] = (fastest["wall_s"] / fastest["sim_s"]) / per_pw
+            d["ratio_at_matched_accuracy"] = per_ng / per_pw
+            if pw_win:
+                d["ratio_at_matched_accuracy_same_window"] = per_ng / (pw_win["wall_s"] / pw_win["sim_s"])
             d["target_10000x"] = d["ratio_at_matched_accuracy"] >= TARGETS["ngspice_ratio"]
-        # the same against pwlsim's fastest setting whose record meets the accuracy on the window
-        fast_tool = "pwlsim (integrals off, specialised, sub-step record)"
-        pw_w = _pick(rows, case, fast_tool, dt=5e-5, sim_s=0.02)
-        pw_f = _pick(rows, case, fast_tool, dt=5e-5, sim_s=0.1)
-        if ok and pw_w and pw_f and pw_w.get("i1_rel_err") is not None:
-            d["pwlsim_fastest_tool"] = fast_tool + ", dt=5e-05"
-            d["pwlsim_fastest_i1_rel_err"] = pw_w["i1_rel_err"]
-            d["pwlsim_fastest_ripple_rel_err"] = pw_w["ripple_rel_err"]
-            acc_ok = (pw_w["i1_rel_err"] <= TARGETS["i1_rel_err"] and pw_w["ripple_rel_err"] <= TARGETS["ripple_rel_err"])
-            d["pwlsim_fastest_meets_accuracy"] = acc_ok
-            if acc_ok:
-                per_f = pw_f["wall_s"] / pw_f["sim_s"]
-                d["pwlsim_fastest_wall_per_sim_s"] = per_f
-                d["ratio_at_matched_accuracy_fastest_pwlsim"] = (fastest["wall_s"] / fastest["sim_s"]) / per_f
-                d["target_10000x_fastest_pwlsim"] = d["ratio_at_matched_accuracy_fastest_pwlsim"] >= TARGETS["ngspice_ratio"]
+            # the same against pwlsim's fastest settings whose record meets the accuracy on the
+            # window: the specialised kernel (its compilation, once per structure and process
+            # with the configuration cache off, reported beside) and the general one
+            for key, tool in (("fastest_pwlsim", "pwlsim (integrals off, specialised, sub-step record)"),
+                              ("fastest_pwlsim_general", "pwlsim (integrals off, sub-step record)")):
+                pw_w = _pick(rows, case, tool, dt=5e-5, sim_s=fastest["sim_s"])
+                pw_f = _pick(rows, case, tool, dt=5e-5, sim_s=0.1)
+                if not (pw_w and pw_f and pw_w.get("i1_rel_err") is not None):
+                    continue
+                pre = "pwlsim_fastest" if key == "fastest_pwlsim" else "pwlsim_fastest_general"
+                d[f"{pre}_tool"] = tool + ", dt=5e-05"
+                d[f"{pre}_i1_rel_err"] = pw_w["i1_rel_err"]
+                d[f"{pre}_ripple_rel_err"] = pw_w["ripple_rel_err"]
+                acc_ok = (pw_w["i1_rel_err"] <= TARGETS["i1_rel_err"] and pw_w["ripple_rel_err"] <= TARGETS["ripple_rel_err"])
+                d[f"{pre}_meets_accuracy"] = acc_ok
+                d[f"{pre}_first_call_s"] = pw_f.get("cold_wall_s")
+                if acc_ok:
+                    per_f = pw_f["wall_s"] / pw_f["sim_s"]
+                    d[f"{pre}_wall_per_sim_s"] = per_f
+                    d[f"ratio_at_matched_accuracy_{key}"] = per_ng / per_f
+                    d[f"ratio_at_matched_accuracy_{key}_same_window"] = per_ng / (pw_w["wall_s"] / pw_w["sim_s"])
+                    d[f"target_10000x_{key}"] = d[f"ratio_at_matched_accuracy_{key}"] >= TARGETS["ngspice_ratio"]
         s[f"ngspice_{case}"] = d
     for case in ("R2", "R3"):
         cl = [r for r in rows if r.get("case") == case and isinstance(r.get("settings"), dict)
@@ -614,10 +632,15 @@ def summarise(rows):
     p = _pick(rows, "R1-regasym", "pwlsim")
     if m and p and m.get("wall_s"):
         s["motulator_ratio"] = (m["wall_s"] / m["sim_s"]) / (p["wall_s"] / p["sim_s"])
-        pf = _pick(rows, "R1-regasym", "pwlsim (integrals off, specialised, sub-step record)")
-        if pf and pf.get("i1_rel_err") is not None and pf["i1_rel_err"] <= TARGETS["i1_rel_err"] \
-                and pf["ripple_rel_err"] <= TARGETS["ripple_rel_err"]:
-            s["motulator_ratio_fastest_pwlsim"] = (m["wall_s"] / m["sim_s"]) / (pf["wall_s"] / pf["sim_s"])
+        s["motulator_meets_accuracy"] = bool(m.get("i1_rel_err") is not None and m["i1_rel_err"] <= TARGETS["i1_rel_err"]
+                                             and m["ripple_rel_err"] <= TARGETS["ripple_rel_err"])
+        for key, tool in (("fastest_pwlsim", "pwlsim (integrals off, specialised, sub-step record)"),
+                          ("fastest_pwlsim_general", "pwlsim (integrals off, sub-step record)")):
+            pf = _pick(rows, "R1-regasym", tool)
+            if pf and pf.get("i1_rel_err") is not None and pf["i1_rel_err"] <= TARGETS["i1_rel_err"] \
+                    and pf["ripple_rel_err"] <= TARGETS["ripple_rel_err"]:
+                s[f"motulator_ratio_{key}"] = (m["wall_s"] / m["sim_s"]) / (pf["wall_s"] / pf["sim_s"])
+                s[f"motulator_ratio_{key}_first_call_s"] = pf.get("cold_wall_s")
     return s
 
 

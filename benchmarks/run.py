@@ -20,8 +20,8 @@ Output: a JSON list of rows ``{"case", "tool", "settings", "sim_s", "wall_s",
 "sim_s_per_wall_s", "steps_per_s", "events_per_s", "i1_rel_err",
 "ripple_rel_err", "peak_rss_MB", ...}`` (accuracy fields null where they do not
 apply; extra fields as documented in benchmarks/README.md), and a table on
-stdout. Full mode takes ~40 min on 2 cores (session 7: ~4.5 min without R4, whose four
-whole cycles run 6-11 min each, one at a time), ``--no-r4`` ~4.5 min, ``--quick`` < 2 min.
+stdout. Full mode takes ~27 min on 2 cores (session 18: 1,627 s, the four whole cycles
+3-5 min each, one at a time), ``--no-r4`` ~9 min (session 19: 535 s), ``--quick`` < 2 min.
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ def main(argv=None):
     ap.add_argument("--json", required=True, help="output JSON file")
     ap.add_argument("--quick", action="store_true", help="reduced set (< 2 min)")
     ap.add_argument("--no-peers", action="store_true", help="skip ngspice and motulator")
-    ap.add_argument("--no-r4", action="store_true", help="skip R4 (the four whole drive cycles at switching level, ~35 min)")
+    ap.add_argument("--no-r4", action="store_true", help="skip R4 (the four whole drive cycles at switching level, ~18 min in session 18)")
     ap.add_argument("--default-blas-threads", action="store_true",
                     help="do not set OPENBLAS_NUM_THREADS=1 in the workers (see README)")
     args = ap.parse_args(argv)

@@ -546,6 +546,10 @@ def summarise(rows):
                 s[f"R1_best_sim_s_per_wall_s_at_accuracy{key}"] = b["sim_s_per_wall_s"]
                 s[f"R1_best_dt_at_accuracy{key}"] = b["dt"]
                 s[f"R1_best_tool_at_accuracy{key}"] = b["tool"]
+        # the target, judged on what a user reads: the best row whose own record meets the accuracy
+        best_own = s.get("R1_best_sim_s_per_wall_s_at_accuracy_own_samples")
+        if best_own is not None:
+            s["target_R1_30x_realtime_at_accuracy"] = bool(best_own >= TARGETS["R1_sim_s_per_wall_s"])
     w = _pick(rows, "R1", "pwlsim-warm-start")
     if w:
         s["warm_start_s"] = w["wall_s"]

@@ -1,3 +1,10 @@
+"""Sessions 18-19 record: configurations visited by R2 / R3 at the 50 kW point.
+
+    python benchmarks/results/ab_session19/configs_visited.py > configs_visited.txt
+
+0.2 s at 25 us after a 0.05 s warm-up run; counts the configuration after each event
+instant from 0.05 s on, and the share of those instants in the most visited ones.
+"""
 import numpy as np, sys
 from pwlsim import simulate
 from pwlsim.scenario import load_scenario

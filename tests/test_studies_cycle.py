@@ -512,3 +512,25 @@ def test_table4_statements_name_the_sources_energy(table4, cycles):
             assert ("do not end the cycle at the same battery charge" in d["statements"][c][s]["text"]) == (not same)
             if not same:
                 assert f"({e_o:+.0f} Wh for the other)" in d["statements"][c][s]["text"]
+
+
+def test_fixed_point_converges_and_warns_when_it_cannot(sc, monkeypatch):
+    """The battery / FC-voltage fixed point runs to its tolerance (the scenario's dual drive
+    needs 9-11 passes; 8 used to end at a 2e-5 W change, unflagged) and an unconverged
+    loop raises AccuracyWarning naming the system."""
+    import warnings
+
+    import pwlsim.studies._cycle as cyc_mod
+    from pwlsim import AccuracyWarning
+
+    sc_r = sc.with_overrides({"battery.R_int_conventional": 0.05})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AccuracyWarning)
+        r = run_cycle(sc_r, "highway")
+    for name in ("dual_inverter", "conventional"):
+        assert 0.0 <= r[name].residual <= cyc_mod._TOL_W, name
+    monkeypatch.setattr(cyc_mod, "_N_ITER", 2)
+    with pytest.warns(AccuracyWarning) as rec:
+        run_cycle(sc_r, "highway")
+    msgs = " ".join(str(w.message) for w in rec)
+    assert "dual_inverter drive cycle" in msgs and "conventional drive cycle" in msgs

@@ -64,6 +64,8 @@ class AccuracyWarning(UserWarning):
     apart, which double precision cannot resolve; and when the eigenvalues' rounding
     error, about eps max|lambda| per configuration, is above 1e-3 of a slow mode over
     the run (``pwlsim._simulate.MODE_ERROR_WARN``), which the audit does not see.
+    Issued by the drive-cycle study (:func:`pwlsim.studies.run_cycle`) when its
+    battery / FC-voltage fixed point ends unconverged.
     """
 
 

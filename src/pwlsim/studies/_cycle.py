@@ -36,12 +36,13 @@ Integrals are trapezoidal over the sample instants.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
-from .._errors import ParameterError, ScenarioError
+from .._errors import AccuracyWarning, ParameterError, ScenarioError
 from ..control import run_supervisor
 from ..scenario import READING_OPTIONS, Readings, Scenario
 from ..vehicle import DriveCycle, acceleration, load_cycle, motor_speed_torque, road_load
@@ -56,7 +57,34 @@ from ._drivetrain import (
 __all__ = ["CycleResult", "SystemCycle", "run_cycle", "eq19_efficiency", "time_weights", "SYSTEMS"]
 
 SYSTEMS = ("dual_inverter", "conventional")
-_N_ITER = 8
+#: at most this many passes of the battery / FC-voltage fixed point (the scenario's
+#: cycles converge in 9-11: the change of the total loss falls ~10x per pass)
+_N_ITER = 40
+#: the loop stops when no second's total loss changed by more than _TOL_W [W] in a pass
+_TOL_W = 1e-6
+#: after _N_ITER passes it warns where a second's loss still changed by more than
+#: ``_TOL_W + _TOL_REL |loss|``. Where the FC inverter's power cap sits at the motor's
+#: voltage limit it grows as sqrt(V_fc - V_0), so the plain update can cycle for ever
+#: about the fixed point (the HWFET with rho_air = 1.29: two values 1.1 mW apart at
+#: 317 W, 3.5e-6 of it); 10 ppm of each second's loss is far below what Table 4 resolves.
+_TOL_REL = 1e-5
+
+
+def _loss_change(total, last):
+    """(largest change of a second's total loss [W], whether all are within the warning bound)."""
+    if last is None:
+        return float("inf"), False
+    d = np.abs(total - last)
+    return float(np.max(d, initial=0.0)), bool(np.all(d <= _TOL_W + _TOL_REL * np.abs(total)))
+
+
+def _check_converged(system: str, residual: float, within: bool) -> None:
+    """AccuracyWarning when the fixed point ended unconverged (names the system)."""
+    if not within:
+        warnings.warn(f"pwlsim: the {system} drive cycle's battery / FC-voltage fixed point did not converge "
+                      f"in {_N_ITER} passes (a second's total loss still changed by {residual:.3g} W, more than "
+                      f"{_TOL_W:g} W + {_TOL_REL:g} of it): its losses and voltages are not self-consistent",
+                      AccuracyWarning, stacklevel=3)
 
 
 def time_weights(t) -> np.ndarray:
@@ -143,7 +171,9 @@ class SystemCycle:
         ``fc_limited``, ``injected``, ``fc_undeliverable``, ``fc_forced``; for both
         ``fc_below_min`` and ``fc_ramp_violation`` (delivered stack power).
     residual : float
-        Last fixed-point change of the total loss [W] (convergence check).
+        Largest change of a second's total loss [W] in the fixed point's last pass (the
+        loop stops below 1e-6 W; it warned ``AccuracyWarning`` if after its passes a
+        second still changed by more than 1e-6 W + 1e-5 of its loss).
     """
 
     system: str
@@ -292,7 +322,7 @@ def _run_conventional(sc: Scenario, rd: Readings, P_ac, omega_m, T, dt):
     sup = sc.supervisor_params
     inv_dev, boost_dev = sc.device("conventional_inverter"), sc.device("boost")
     V_bat = np.full(P_ac.shape, bat.V_oc)
-    last, residual = None, float("nan")
+    last, residual, within = None, float("nan"), True
     for _ in range(_N_ITER):
         op = conventional_op(sc.motor, omega_m, T, V_bat, cv.m_max)
         demand = _demand(sc, P_ac, op.P_e)
@@ -304,11 +334,13 @@ def _run_conventional(sc: Scenario, rd: Readings, P_ac, omega_m, T, dt):
         P_dc = P_ac + tot["total"]
         P_bat = P_dc - p_ref
         V_bat_new, I_bat = _battery(bat, P_bat)
-        residual = float(np.max(np.abs(tot["total"] - last))) if last is not None else float("inf")
+        residual, within = _loss_change(tot["total"], last)
         last = tot["total"]
-        if bat.R_int == 0.0 or residual < 1e-6:
+        if bat.R_int == 0.0 or residual <= _TOL_W:
             break
         V_bat = V_bat_new
+    if bat.R_int != 0.0:
+        _check_converged("conventional", residual, within)
     flags = {
         "motor_infeasible": ~op.motor_feasible,
         "overmodulated": op.overmodulated,
@@ -334,7 +366,7 @@ def _run_dual(sc: Scenario, rd: Readings, P_ac, omega_m, T, dt):
     P_stack = p0
     V_fc, I_fc = _fc_voltage(fc, P_stack)
     L_fc = np.zeros(P_ac.shape)
-    last, residual = None, float("inf")
+    last, residual, within = None, float("inf"), False
     for _ in range(_N_ITER):
         # demand: motor electrical input of the torque current (no injection) at this u_max
         torque_pt = dual_split(sc.motor, omega_m, T, 0.0, V_fc, V_bat, cv.m_max, "curtail")
@@ -348,12 +380,13 @@ def _run_dual(sc: Scenario, rd: Readings, P_ac, omega_m, T, dt):
         P_stack = split.P_fc_ac + L_fc  # the FC inverter's DC input: AC output + its own loss
         P_dc = P_ac + tot["total"]
         P_bat = P_dc - P_stack
-        residual = float(np.max(np.abs(tot["total"] - last))) if last is not None else float("inf")
+        residual, within = _loss_change(tot["total"], last)
         last = tot["total"]
         V_fc, I_fc = _fc_voltage(fc, P_stack)
         V_bat, I_bat = _battery(bat, P_bat)
-        if residual < 1e-6:
+        if residual <= _TOL_W:
             break
+    _check_converged("dual_inverter", residual, within)
     mod = {
         "inverter_fc": {"m": split.m_fc, "cos_phi": split.cos_phi_fc,
                         "v": np.hypot(split.v_d_fc, split.v_q_fc)},

@@ -534,3 +534,24 @@ def test_fixed_point_converges_and_warns_when_it_cannot(sc, monkeypatch):
         run_cycle(sc_r, "highway")
     msgs = " ".join(str(w.message) for w in rec)
     assert "dual_inverter drive cycle" in msgs and "conventional drive cycle" in msgs
+
+
+def test_table4_no_pi_diagnostic_scales_only_the_inverters(table4, cycles):
+    """Dropping the 1/pi of eqs. 8-9 multiplies the inverters' switching losses by pi; the
+    boost's switching terms have no 1/pi and stay (they were scaled too: 88.81 / 73.11 %
+    instead of 90.70 / 74.77 % for the conventional drive). Eq. 19 by hand from the runs."""
+    from pwlsim.studies import eq19_efficiency
+
+    _, d = table4
+    for c, r in cycles.items():
+        for s in ("dual_inverter", "conventional"):
+            S = r[s]
+            P_loss = 0.0
+            for comp, cats in S.losses.items():
+                for q, v in cats.items():
+                    P_loss = P_loss + (np.pi if comp in ("inverter", "inverter_fc", "inverter_bat")
+                                       and q in ("T_sw", "D_rec") else 1.0) * v
+            eta = 100 * eq19_efficiency(r.P_ac, r.P_ac + P_loss, P_loss, S.P_cu, r.weights,
+                                        r.readings.copper_in_eq19, r.readings.braking_output)["eta"]
+            assert d["diagnostics"]["no_pi_in_eqs_8_9"][c][s] == pytest.approx(eta, abs=1e-9), (c, s)
+    assert "boost" in cycles["highway"]["conventional"].losses

@@ -70,12 +70,22 @@ def _fmt(x, nd=2):
 
 
 def _scaled_eta(r: CycleResult, system: str, scale: dict) -> float:
-    """Eq. 19 with loss categories scaled (post hoc: the operating point is kept)."""
+    """Eq. 19 with loss categories scaled (post hoc: the operating point is kept).
+
+    ``scale`` maps a category (``"T_sw"``: every component's) or a ``(component,
+    category)`` pair (that component's only; it takes precedence) to its factor.
+    """
     S = r[system]
-    P_loss = sum(scale.get(q, 1.0) * v for d in S.losses.values() for q, v in d.items())
+    P_loss = sum(scale.get((comp, q), scale.get(q, 1.0)) * v for comp, d in S.losses.items() for q, v in d.items())
     P_cu = scale.get("copper", 1.0) * S.P_cu
     return 100.0 * eq19_efficiency(r.P_ac, r.P_ac + P_loss, P_loss, P_cu, r.weights,
                                    r.readings.copper_in_eq19, r.readings.braking_output)["eta"]
+
+
+def _no_pi_scale(S) -> dict:
+    """Factors that drop the 1/pi of eqs. 8-9: pi on the inverters' T_sw and D_rec only
+    (the boost's switching terms are no sinusoidal average and have no 1/pi)."""
+    return {(comp, q): math.pi for comp in S.losses if comp.startswith("inverter") for q in ("T_sw", "D_rec")}
 
 
 def _scale_needed(r: CycleResult, system: str, categories, eta_target: float, k_max: float = 100.0):
@@ -204,7 +214,7 @@ def run_table4(out_dir, scenario: Scenario | None = None, tier: str = "analytic"
             k = _scale_needed(base[c], s, cats | {"copper"}, PAPER_TABLE4[c][s])
             diag["loss_scale_needed"][c][s] = k
             diag["switching_scale_needed"][c][s] = _scale_needed(base[c], s, {"T_sw", "D_rec"}, PAPER_TABLE4[c][s])
-            diag["no_pi_in_eqs_8_9"][c][s] = _scaled_eta(base[c], s, {"T_sw": math.pi, "D_rec": math.pi})
+            diag["no_pi_in_eqs_8_9"][c][s] = _scaled_eta(base[c], s, _no_pi_scale(base[c][s]))
             diag.setdefault("extra_loss_needed_Wh", {}).setdefault(c, {})[s] = (
                 (k - 1.0) * L / 3600.0 if k is not None else None)
     diag["loss_energy_Wh"] = {c: {s: {k[7:] if k.startswith("E_loss_") else k: v / 3600.0
@@ -316,7 +326,7 @@ def _statements(default_tab, factorial, readings_table, sensitivity, diag) -> di
                               + ", ".join(f"{e:+.0f} Wh" for e in others) + " for the other)."))
             npi = diag["no_pi_in_eqs_8_9"][c][s]
             txt.append(f"Diagnostic (not a reading of the printed eqs.): switching energy at the peak current "
-                       f"every period (eqs. 8-9 without 1/pi, i.e. switching x pi) gives {npi:.2f} % "
+                       f"every period (eqs. 8-9 without 1/pi, i.e. the inverters' switching x pi) gives {npi:.2f} % "
                        f"({npi - paper:+.2f} pp).")
             out[c][s] = {"paper": paper, "analytic": ours, "difference_pp": d,
                          "within_1pp_printed": abs(d) <= 1.0, "within_1pp_any": bool(within),

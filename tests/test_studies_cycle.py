@@ -555,3 +555,17 @@ def test_table4_no_pi_diagnostic_scales_only_the_inverters(table4, cycles):
                                         r.readings.copper_in_eq19, r.readings.braking_output)["eta"]
             assert d["diagnostics"]["no_pi_in_eqs_8_9"][c][s] == pytest.approx(eta, abs=1e-9), (c, s)
     assert "boost" in cycles["highway"]["conventional"].losses
+
+
+def test_eq19_undefined_cycles_are_refused(sc):
+    """A cycle that brakes more than it drives (eq. 19's signed output <= 0: eta came out
+    1.09 / 1.13) or never moves (eta NaN, per-km energies 0/0) is a ScenarioError."""
+    t = np.arange(20.0)
+    brake = DriveCycle("brake", t, np.concatenate([np.full(3, 25.0), np.linspace(25.0, 0.0, 15), np.zeros(2)]))
+    with pytest.raises(ScenarioError, match=r"brake, dual_inverter\).*E_out = -.*brakes more than it drives"):
+        run_cycle(sc, brake)
+    r = run_cycle(sc, brake, PRINTED_READINGS.replace(braking_output="recovered"))
+    for s in ("dual_inverter", "conventional"):
+        assert 0.0 < r.efficiency(s)["eta"] < 1.0
+    with pytest.raises(ScenarioError, match="stand.*covers no distance"):
+        run_cycle(sc, DriveCycle("stand", t, np.zeros(20)))

@@ -485,6 +485,24 @@ def run_cycle(scenario: Scenario, cycle, readings: Readings | None = None) -> Cy
             raise ScenarioError(f"run_cycle ({cycle.name}, {name}): non-finite loss at t = {t[k]:g} s "
                                 f"(P_ac = {P_ac[k]:g} W, {ms.rpm[k]:g} rpm); check converters.*, motor.* "
                                 f"and battery.* for physically absurd values")
-    return CycleResult(cycle=cycle, readings=rd, scenario_name=scenario.name, t=t, v=v, a=a,
-                       weights=time_weights(t), P_car=rl.P_car, P_loss_mech=rl.P_loss_mech, P_ac=P_ac,
-                       omega_m=ms.omega_m, rpm=ms.rpm, T=ms.T, systems=systems)
+    res = CycleResult(cycle=cycle, readings=rd, scenario_name=scenario.name, t=t, v=v, a=a,
+                      weights=time_weights(t), P_car=rl.P_car, P_loss_mech=rl.P_loss_mech, P_ac=P_ac,
+                      omega_m=ms.omega_m, rpm=ms.rpm, T=ms.T, systems=systems)
+    _check_eq19_defined(res)
+    return res
+
+
+def _check_eq19_defined(res: CycleResult) -> None:
+    """Eq. 19 and the per-km energies need a cycle that moves and delivers energy."""
+    name = res.cycle.name
+    if not res.cycle.distance > 0.0:
+        raise ScenarioError(f"run_cycle ({name}): the cycle covers no distance (the vehicle never moves): "
+                            "eq. 19 and the energies per km are undefined")
+    for system in res.systems:
+        e = res.efficiency(system)
+        if not (e["E_out"] > 0.0 and 0.0 < e["eta"] <= 1.0):
+            why = (" (readings.braking_output = 'signed' subtracts the braking energy from the traction "
+                   "energy: the cycle brakes more than it drives)" if res.readings.braking_output == "signed" else "")
+            raise ScenarioError(f"run_cycle ({name}, {system}): eq. 19 is undefined for this cycle: its output "
+                                f"energy E_out = {e['E_out'] / 3600.0:.4g} Wh" + (f" is not positive{why}" if not e["E_out"] > 0.0
+                                                                 else f" gives eta = {e['eta']:.4g}"))

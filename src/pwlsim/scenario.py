@@ -142,7 +142,7 @@ ASSUMPTION_NOTES: dict[str, str] = {
                           "(slightly fewer switching losses) and dissipates I^2R outside eq. 19; < 0.01 pp.",
     "battery.R_int_conventional": "Ideal 800 V pack, as battery.R_int_dual.",
     "fuel_cell.N_cell": "400 cells (OCV 412 V, 251 V at 70 kW): inside the 705 V module's range and below the "
-                        "400 V battery; voltage scale of the stack = V_dc of the FC inverter and boost input. "
+                        "400 V battery from ~30 W on (412 V when the dual drive curtails the stack to 0 W); voltage scale of the stack = V_dc of the FC inverter and boost input. "
                         "Swept as 'FC curve scale'.",
     "fuel_cell.E_0": "Typical PEM cell open-circuit voltage; acts as a voltage scale.",
     "fuel_cell.A_tafel": "~69 mV/decade Tafel slope; shapes V_fc at low power.",
@@ -536,7 +536,8 @@ class Readings:
         the DC link, counts as output (physical: outputs / inputs).
     acceleration : {"central", "backward", "forward"}
         dv/dt of eq. 16 from the 1 Hz schedule (paper silent), see
-        :func:`pwlsim.vehicle.acceleration`.  Effect < 0.3 pp.
+        :func:`pwlsim.vehicle.acceleration`.  Effect: highway < 0.05 pp, urban up to
+        -1.06 pp ("forward") and +0.51 pp ("backward").
     """
 
     motor_current: str = "rms"

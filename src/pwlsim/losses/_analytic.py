@@ -159,9 +159,10 @@ def p_sw_igbt(I_pk, f_sw, V_dc, E_on_nom, E_off_nom, I_nom, V_nom):
         P = \frac{[E_{on}(I_{pk}) + E_{off}(I_{pk})]\, f_{sw} V_{dc}}{\pi V_{nom}},
         \qquad E(I) = E_{nom}\,I/I_{nom}
 
-    i.e. the average of ``E(|i(t)|)·f_sw`` over the half period in which the
-    IGBT carries current (mean of ``|sin|`` over a period is ``1/π``), with the
-    energy scaled linearly to the DC-link voltage.
+    i.e. the average over a whole period of ``E(max(i(t), 0))·f_sw``: the IGBT
+    switches only in the half period in which it carries current (the mean of
+    ``max(sin θ, 0)`` over a period is ``1/π``), with the energy scaled linearly
+    to the DC-link voltage.
 
     Parameters
     ----------

@@ -95,6 +95,21 @@ def test_tiny_synthetic_cycle_by_hand(sc):
     bst = boost_losses(sc.device("boost"), I_fc, V_fc, 800.0, 20e3, 0.3e-3, 1.2e-3, ripple="mean")
     P_loss_k = sum(inv.values()) + sum(bst.values()) + 3 * (I / math.sqrt(2)) ** 2 * 0.045
     assert conv.P_loss[k] == pytest.approx(P_loss_k, rel=1e-9)
+    # dual sample k=1: the same motor point; eqs. 6-9 for each inverter with the motor's m
+    # (|v| over the half-sum of the DC voltages) and cos phi (printed reading "motor"), the
+    # FC inverter at the stack's own voltage (from the FC curve at the delivered power)
+    dual = r["dual_inverter"]
+    assert dual.I_pk[k] == pytest.approx(I, rel=1e-12)
+    V_fc_d = float(sc.fuel_cell.V_fc(sc.fuel_cell.I_for_power(dual.P_fc[k]))) if dual.P_fc[k] > 0 else sc.fuel_cell.V_fc(0.0)
+    assert dual.V_fc[k] == pytest.approx(V_fc_d, rel=1e-6)
+    V_bat_d = sc.battery.dual.V_oc
+    m_d = V / (0.5 * (dual.V_fc[k] + V_bat_d))
+    dev = sc.device("dual_inverter")
+    inv_fc = inverter_losses(dev, I, m_d, cphi, 10e3, dual.V_fc[k])
+    inv_bat = inverter_losses(dev, I, m_d, cphi, 10e3, V_bat_d)
+    P_loss_d = sum(inv_fc.values()) + sum(inv_bat.values()) + 3 * (I / math.sqrt(2)) ** 2 * 0.045
+    assert dual.P_loss[k] == pytest.approx(P_loss_d, rel=1e-9)
+    assert dual.P_fc[k] == pytest.approx(dual.extra["P_fc_ac"][k] + sum(inv_fc.values()), rel=1e-9)
     # eq. 19 by explicit sums over the samples (trapezoid weights)
     for name in ("dual_inverter", "conventional"):
         s = r[name]
@@ -227,10 +242,8 @@ def test_energy_bookkeeping(sc, policy):
         # per converter: dual FC inverter and battery inverter balances meet in the winding
         d = r["dual_inverter"]
         L = {k: sum(v.values()) for k, v in d.losses.items()}
-        P_fc_ac = d.extra["P_fc_ac"]
+        P_fc_ac = d.extra["P_fc_ac"]  # (P_fc = P_fc_ac + the FC inverter's loss: by hand in the tiny cycle)
         P_bat_ac = d.P_bat - L["inverter_bat"]
-        np.testing.assert_allclose(d.P_fc - L["inverter_fc"], np.where(P_fc_ac > 0, P_fc_ac, d.P_fc - L["inverter_fc"]),
-                                   atol=1e-3)
         # winding power = shaft + copper (3/2 R I_pk^2) incl. injection current
         P_e = P_fc_ac + P_bat_ac
         np.testing.assert_allclose(P_e, r.P_ac + 1.5 * 0.045 * d.I_pk**2, atol=0.05)

@@ -408,3 +408,18 @@ def test_bad_gate_blocks_are_parameter_errors(make, match):
 def test_pwm_without_complementary_gate_may_say_none():
     """gate_comp=None means no complementary gate, as the default "" does."""
     assert PWM("g", 20e3, 0.5, gate_comp=None).gates() == ("g",) == PWM("g", 20e3, 0.5).gates()
+
+
+def test_device_name_must_load():
+    """``device`` names the module whose loss data apply: a name that is no bundled module
+    and no device file is refused by the component (it was accepted and never read)."""
+    from pwlsim.circuit import HalfBridge, ThreePhaseInverter, Transistor
+
+    assert HalfBridge("hb", "p", "0", "a", device="FS400R12A2T4").device == "FS400R12A2T4"
+    for make in (lambda d: Transistor("S1", "p", "a", "g", device=d),
+                 lambda d: HalfBridge("hb", "p", "0", "a", device=d),
+                 lambda d: ThreePhaseInverter("inv", "p", "0", "a", "b", "c", device=d)):
+        with pytest.raises(CircuitError, match=r"parameter device = 'NOPE'.*not bundled"):
+            make("NOPE")
+        with pytest.raises(CircuitError, match="parameter device must be a power-module name"):
+            make(5)

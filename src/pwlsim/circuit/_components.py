@@ -439,6 +439,20 @@ class Diode(Component):
         return [Primitive("D", self.name, self.anode, self.cathode, R_s=self.R_on, V_f=self.V_f, parent=self.name)]
 
 
+def _check_device(name, device):
+    """A component's ``device``: "" (none) or a module :func:`pwlsim.devices.load_device` loads."""
+    if not isinstance(device, str):
+        raise CircuitError(f"{name}: parameter device must be a power-module name (a string), got {device!r}")
+    if device:
+        from ..devices import load_device
+        from .._errors import DeviceDataError
+
+        try:
+            load_device(device)
+        except DeviceDataError as exc:
+            raise CircuitError(f"{name}: parameter device = {device!r}: {exc}") from None
+
+
 @dataclass(frozen=True)
 class Transistor(Component):
     """Unidirectional transistor (IGBT or MOSFET without reverse conduction), with an
@@ -483,8 +497,7 @@ class Transistor(Component):
         _gate_name(self.name, self.gate)
         for p in ("V_ce0", "R_on", "V_f", "R_D"):
             object.__setattr__(self, p, _positive(self.name, p, getattr(self, p), allow_zero=True))
-        if not isinstance(self.device, str):
-            raise CircuitError(f"{self.name}: parameter device must be a power-module name (a string), got {self.device!r}")
+        _check_device(self.name, self.device)
         if not isinstance(self.antiparallel, (bool, np.bool_)):
             raise CircuitError(f"{self.name}: parameter antiparallel must be true or false, got {self.antiparallel!r}")
 
@@ -553,8 +566,7 @@ class HalfBridge(Component):
         _gate_name(self.name, self.gate_lo)
         for p in ("V_ce0", "R_on", "V_f", "R_D"):
             object.__setattr__(self, p, _positive(self.name, p, getattr(self, p), allow_zero=True))
-        if not isinstance(self.device, str):
-            raise CircuitError(f"{self.name}: parameter device must be a power-module name (a string), got {self.device!r}")
+        _check_device(self.name, self.device)
 
     def nodes(self):
         return (self.dc_pos, self.dc_neg, self.out)
@@ -609,8 +621,7 @@ class ThreePhaseInverter(Component):
         self._validate_nodes()
         for p in ("V_ce0", "R_on", "V_f", "R_D"):
             object.__setattr__(self, p, _positive(self.name, p, getattr(self, p), allow_zero=True))
-        if not isinstance(self.device, str):
-            raise CircuitError(f"{self.name}: parameter device must be a power-module name (a string), got {self.device!r}")
+        _check_device(self.name, self.device)
 
     def nodes(self):
         return (self.dc_pos, self.dc_neg, self.a, self.b, self.c)

@@ -128,7 +128,7 @@ def test_the_key_covers_the_numerics(monkeypatch):
     assert D.code_key() == k0
 
 
-@pytest.mark.parametrize("content", [b"", b"not a pickle", None])
+@pytest.mark.parametrize("content", [b"", b"not a pickle", None, "changed"])
 def test_a_bad_file_is_a_miss_and_is_replaced(cache, content):
     c, kw = _drive()
     ref = simulate(c, **kw)
@@ -138,6 +138,14 @@ def test_a_bad_file_is_a_miss_and_is_replaced(cache, content):
         with open(path, "rb") as fh:
             blob = pickle.load(fh)
         blob["code"] = "another"
+        content = pickle.dumps(blob)
+    elif content == "changed":  # a well-formed file whose data changed (an eigenvalue x 1.001):
+        with open(path, "rb") as fh:  # it moved the buck's output by 0.07 V unseen
+            blob = pickle.load(fh)
+        configs = pickle.loads(blob["configs"])
+        cfg = next(iter(configs.values()))
+        cfg.lam[...] = cfg.lam * 1.001
+        blob["configs"] = pickle.dumps(configs)
         content = pickle.dumps(blob)
     path.write_bytes(content)
     clear_build_cache()
@@ -233,8 +241,8 @@ def test_a_failed_write_is_not_retried(cache, monkeypatch):
     monkeypatch.setattr(D.pickle, "dumps", lambda *a, **k: calls.append(1) or real(*a, **k))
     monkeypatch.setattr(D, "MAX_BYTES", 10)
     monkeypatch.setattr(D, "_failed", set())
-    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 1
-    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 1  # not pickled again
+    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 2  # the configurations, the file
+    assert not D.save("model-z", {1: "x" * 100}) and len(calls) == 2  # not pickled again
     assert not _files(cache)
 
 

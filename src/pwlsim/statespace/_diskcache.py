@@ -18,7 +18,9 @@ build, the Python version, and the machine and CPU (model name and flags: the
 BLAS picks its kernels by CPU, so another CPU may round an eigen-decomposition
 differently). A changed source, library or host starts a new file; a stale one is
 never read. The loaded arrays are the arrays that were built, bit for bit
-(pickle), so on one host a run gives the same bits with or without the cache.
+(pickle), so on one host a run gives the same bits with or without the cache: the
+configurations are stored as one pickled byte string beside its SHA-256, and a file
+whose bytes do not match it (a flipped bit, an edit) is a miss, never a changed run.
 
 Where: ``$PWLSIM_CACHE_DIR/configurations``, by default
 ``${XDG_CACHE_HOME:-~/.cache}/pwlsim/configurations``; ``PWLSIM_CACHE_DIR`` set to
@@ -53,8 +55,8 @@ except ImportError:  # pragma: no cover - Windows: no lock, the last writer wins
 
 __all__ = ["cache_dir", "code_key", "model_path", "load", "save", "FORMAT", "SOURCES"]
 
-#: file layout version (part of the key)
-FORMAT = 2
+#: file layout version (part of the key; 3: the configurations' SHA-256)
+FORMAT = 3
 #: a model's file is not written beyond this size (a guard: the dual inverter's
 #: ~5000 drive-cycle configurations take ~50 MB)
 MAX_BYTES = 512 * 2**20
@@ -182,10 +184,14 @@ def _read(path, fingerprint):
                 return None  # not ours, or others could have written it: never unpickled
             blob = pickle.load(f)
         if (not isinstance(blob, dict) or blob.get("format") != FORMAT or blob.get("fingerprint") != fingerprint
-                or blob.get("code") != code_key() or not isinstance(blob.get("configs"), dict)):
+                or blob.get("code") != code_key() or not isinstance(blob.get("configs"), bytes)
+                or blob.get("sha256") != hashlib.sha256(blob["configs"]).hexdigest()):
+            return None
+        configs = pickle.loads(blob["configs"])
+        if not isinstance(configs, dict):
             return None
         _seen[path] = (st.st_mtime_ns, st.st_size)
-        return blob["configs"]
+        return configs
     except Exception:  # a corrupt or truncated file is a miss (and is replaced at the next save)
         return None
 
@@ -252,7 +258,9 @@ def save(fingerprint, configs):
                     configs = theirs
         except OSError:
             pass
-        blob = {"format": FORMAT, "fingerprint": fingerprint, "code": code_key(), "configs": dict(configs)}
+        body = pickle.dumps(dict(configs), protocol=pickle.HIGHEST_PROTOCOL)
+        blob = {"format": FORMAT, "fingerprint": fingerprint, "code": code_key(), "configs": body,
+                "sha256": hashlib.sha256(body).hexdigest()}
         data = pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL)
         if len(data) > MAX_BYTES:
             _failed.add(path)

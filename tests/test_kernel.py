@@ -688,3 +688,16 @@ def test_exact_zero_modes_and_lossless_tanks_stay_quiet():
     r, w = _accuracy_warnings(tank, t_end=1.0, dt=1e-5, probes=["V(a)"], x0=[0.0, 1.0])
     assert w == [] and abs(r.energy["relative_residual"]) < 1e-9
     assert r["V(a)"][-1] == pytest.approx(math.cos(1.0 / math.sqrt(1e-9)), abs=1e-9)
+
+
+def test_an_x0_that_breaks_an_inductor_cutset_names_x0():
+    """Inductors in series carry one current: x0 = [1, 0] cannot be projected without a
+    jump. Nothing switched, so the error names x0 (ParameterError), not switching."""
+    from pwlsim.circuit import Circuit, Inductor, Resistor, VoltageSource
+
+    c = Circuit("ll").add(VoltageSource("V1", "a", "0", value=10.0)).add(Resistor("R1", "a", "b", R=1.0)).add(
+        Inductor("L1", "b", "m", L=1e-3)).add(Inductor("L2", "m", "0", L=2e-3))
+    with pytest.raises(ParameterError, match=r"x0: the initial current of inductor\(s\) L1, L2 has no path"):
+        simulate(c, 1e-4, 1e-5, x0=[1.0, 0.0])
+    r = simulate(c, 1e-4, 1e-5, x0=[1.0, 1.0])  # consistent: runs
+    assert r.final_state[0] == pytest.approx(r.final_state[1])

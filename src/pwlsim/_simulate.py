@@ -986,8 +986,16 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=()):
             what.append(f"inductor(s) {', '.join(ind)}")
         if src:
             what.append(f"current source(s) {', '.join(src)}")
-        raise SimulationError(f"{where}: switching interrupts the current of {' and '.join(what) or 'inductor(s) ?'} "
-                              "with no free-wheeling path")
+        whose = ' and '.join(what) or 'inductor(s) ?'
+        if t == 0.0 and int(ist[K.I_STEP]) == 0 and src:  # nothing has switched yet
+            raise SimulationError(f"{where}: the current of {whose} has no path at t = 0 (the gates at t = 0 "
+                                  "leave it none)")
+        if t == 0.0 and int(ist[K.I_STEP]) == 0:  # nothing has switched yet: the initial state is at fault
+            raise ParameterError(f"x0: the initial current of {whose} has no path in the configuration at t = 0 "
+                                 f"({ss.describe(mask)}): inductors in series or on a star point without a "
+                                 "return carry one current between them, so x0 must give them consistent "
+                                 "currents (or the gates at t = 0 must let a device carry the difference)")
+        raise SimulationError(f"{where}: switching interrupts the current of {whose} with no free-wheeling path")
     if status == K.ST_ERR_SHORT:
         i = cache.masks.index(mask)
         raise SimulationError(f"{where}: short circuit (shoot-through) through {cache.data[i].loop_text}")

@@ -317,3 +317,13 @@ def test_motor_bad_parameter():
         motor_copper_loss(-1.0, 0.045)
     with pytest.raises(ParameterError, match="R_s"):
         motor_copper_loss(1.0, np.nan)
+
+
+def test_a_device_without_scalar_parameters_is_named():
+    """The analytic equations take Table 1's scalar parameters: a device without them (a
+    table device) is a ParameterError that says so."""
+    class Curves:
+        name = "xt"
+
+    with pytest.raises(ParameterError, match=r"device 'xt' has no attribute .*scalar device"):
+        inverter_losses(Curves(), 100.0, 0.8, 0.9, 10e3, 400.0)

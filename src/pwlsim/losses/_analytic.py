@@ -79,7 +79,9 @@ def _attr(dev, name: str, *, strict: bool = False) -> float:
     try:
         val = getattr(dev, name)
     except AttributeError:
-        raise ParameterError(f"device {getattr(dev, 'name', dev)!r} has no attribute {name}") from None
+        raise ParameterError(f"device {getattr(dev, 'name', dev)!r} has no attribute {name} (the analytic loss "
+                             "equations take a scalar device's parameters, as in Table 1: a ScalarDevice, not a "
+                             "table device)") from None
     return _arr(f"device.{name}", val, lo=0.0, strict=strict)
 
 

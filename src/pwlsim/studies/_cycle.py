@@ -477,14 +477,14 @@ def run_cycle(scenario: Scenario, cycle, readings: Readings | None = None) -> Cy
                 systems[name] = fn(scenario, rd, P_ac, ms.omega_m, ms.T, dt)
             except ParameterError as exc:
                 raise ScenarioError(f"run_cycle ({cycle.name}, {name}): the drivetrain model failed on this "
-                                    f"scenario ({exc}); check converters.* (switching frequencies), motor.* "
-                                    f"and battery.* for physically absurd values") from None
+                                    f"scenario ({exc}); check devices.*, converters.* (switching frequencies), "
+                                    f"motor.*, vehicle.* (gear_ratio, r_tire) and battery.* for absurd values") from None
         bad = ~np.isfinite(systems[name].P_loss)
         if np.any(bad):
             k = int(np.argmax(bad))
             raise ScenarioError(f"run_cycle ({cycle.name}, {name}): non-finite loss at t = {t[k]:g} s "
-                                f"(P_ac = {P_ac[k]:g} W, {ms.rpm[k]:g} rpm); check converters.*, motor.* "
-                                f"and battery.* for physically absurd values")
+                                f"(P_ac = {P_ac[k]:g} W, {ms.rpm[k]:g} rpm); check converters.*, motor.*, "
+                                f"vehicle.* and battery.* for physically absurd values")
     res = CycleResult(cycle=cycle, readings=rd, scenario_name=scenario.name, t=t, v=v, a=a,
                       weights=time_weights(t), P_car=rl.P_car, P_loss_mech=rl.P_loss_mech, P_ac=P_ac,
                       omega_m=ms.omega_m, rpm=ms.rpm, T=ms.T, systems=systems)

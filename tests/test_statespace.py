@@ -294,3 +294,16 @@ def test_values_beyond_double_precision_name_the_element(kw, culprit):
         warnings.simplefilter("error")
         with pytest.raises(CircuitError, match=culprit):
             simulate(c, t_end=1e-5, dt=1e-6)
+
+
+def test_a_singular_network_names_the_extreme_resistances():
+    """R = 1e-300 Ohm beside 1 Ohm cannot be solved in double precision: the message names
+    both (it named no component)."""
+    from pwlsim import SimulationError, simulate
+    from pwlsim.circuit import Capacitor, Circuit, Resistor, VoltageSource
+
+    c = Circuit("r").add(VoltageSource("V1", "a", "0", value=1.0)).add(Resistor("R1", "a", "b", R=1e-300)).add(
+        Resistor("R2", "b", "0", R=1.0)).add(Capacitor("C1", "b", "0", C=1e-6))
+    with pytest.raises(SimulationError, match=r"singular network equations: the resistances span R1 = 1e-300 Ohm "
+                                              r"to R2 = 1 Ohm"):
+        simulate(c, 1e-5, 1e-6)

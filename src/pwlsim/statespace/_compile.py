@@ -446,7 +446,8 @@ class StateSpaceModel:
         except (ValueError, np.linalg.LinAlgError) as exc:  # pragma: no cover
             raise SimulationError(f"configuration {self.describe(mask)}: singular network ({exc})") from None
         if not (np.all(np.isfinite(Wx)) and np.all(np.isfinite(Wu))) or np.linalg.cond(M) > 1e14:
-            raise SimulationError(f"configuration {self.describe(mask)}: singular network equations")
+            raise SimulationError(f"configuration {self.describe(mask)}: singular network equations"
+                                  f"{self._resistance_span()}")
 
         # node voltages (ground row 0) as linear maps
         V0x = np.zeros((nN, n))
@@ -679,6 +680,22 @@ class StateSpaceModel:
                 if unit and v and not (1e-100 <= abs(v) <= 1e100):
                     out.append(f"{p.name} {attr if attr == 'R_s' else p.kind} = {v:g} {unit}")
         return ", ".join(out)
+
+    def _resistance_span(self) -> str:
+        """The extreme resistances (resistors, ESR, on-resistances) for a singular network's message."""
+        vals = []
+        for p in self.net.prims:
+            if p.kind == "R":
+                vals.append((p.value, p.name))
+            elif p.R_s > 0.0:
+                vals.append((p.R_s, f"{p.name} (series / on-resistance)"))
+        if len(vals) < 1:
+            return ""
+        (r_lo, n_lo), (r_hi, n_hi) = min(vals), max(vals)
+        if r_hi <= 1e12 * r_lo and r_lo >= 1e-9:
+            return " (a loop of zero-ohm branches, or values too far apart for double precision)"
+        return (f": the resistances span {n_lo} = {r_lo:g} Ohm to {n_hi} = {r_hi:g} Ohm, too far apart for "
+                "double precision")
 
     def describe(self, mask):
         on = [self.dev_names[d] for d in range(self.nd) if (mask >> d) & 1]

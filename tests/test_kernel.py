@@ -701,3 +701,14 @@ def test_an_x0_that_breaks_an_inductor_cutset_names_x0():
         simulate(c, 1e-4, 1e-5, x0=[1.0, 0.0])
     r = simulate(c, 1e-4, 1e-5, x0=[1.0, 1.0])  # consistent: runs
     assert r.final_state[0] == pytest.approx(r.final_state[1])
+
+
+def test_an_ideal_diode_across_a_source_is_a_short_circuit():
+    """A forward-biased ideal diode across a voltage source: the kernel turns it off to
+    break the loop and on again; the message names the loop (it said 'diode chatter')."""
+    from pwlsim.circuit import Circuit, Diode, Resistor, VoltageSource
+
+    c = Circuit("d").add(VoltageSource("V1", "a", "0", value=10.0)).add(Diode("D1", "a", "0")).add(
+        Resistor("R1", "a", "0", R=1.0))
+    with pytest.raises(SimulationError, match="short circuit through V1, D1"):
+        simulate(c, 1e-5, 1e-6)

@@ -1000,6 +1000,15 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=()):
         i = cache.masks.index(mask)
         raise SimulationError(f"{where}: short circuit (shoot-through) through {cache.data[i].loop_text}")
     if status == K.ST_ERR_CHATTER:
+        # a diode that closes a loop of voltage branches (forward-biased across a source or
+        # a capacitor, nothing to limit its current) is turned off again and again: a short
+        for cand in [mask] + [mask ^ (1 << d) for d in range(ss.nd)]:
+            if cand in cache.masks:
+                cfg = cache.data[cache.masks.index(cand)]
+                if getattr(cfg, "invalid", False) and cfg.loop_text:
+                    raise SimulationError(f"{where}: short circuit through {cfg.loop_text}: a device forward-biased "
+                                          "across a voltage source or capacitor with nothing to limit its current "
+                                          "(an ideal diode has R_on = 0)")
         raise SimulationError(f"{where}: diode chatter, no consistent switch configuration found "
                               "(devices keep switching at one instant)")
     if status == K.ST_ERR_FALLBACK:

@@ -287,3 +287,17 @@ def test_labels_must_be_strings(old, new, match):
     assert old in text
     with pytest.raises(CircuitError, match=match):
         loads_circuit(text.replace(old, new, 1))
+
+
+@pytest.mark.parametrize("entry, expect", [
+    ('t_end = "0.02"', "[simulation] t_end must be a positive number"),
+    ("dt = -1e-6", "[simulation] dt must be a positive number"),
+    ("dt = nan", "[simulation] dt must be a positive number"),
+    ("decimation = 0", "[simulation] decimation must be an integer >= 1"),
+    ("decimation = true", "[simulation] decimation must be an integer >= 1"),
+])
+def test_simulation_values_are_checked_with_the_file_named(entry, expect):
+    """[simulation] values are checked when the file is read (a bad t_end was ignored
+    where --t-end overrode it, and otherwise named no file)."""
+    msg = _err(MINIMAL + f"\n[simulation]\n{entry}\n")
+    assert msg.startswith("<string>: ") and expect in msg, msg  # (loads_circuit's source name)

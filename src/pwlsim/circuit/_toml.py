@@ -31,6 +31,7 @@ naming the component and the key; a TOML syntax error names the line.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -235,9 +236,15 @@ def loads_circuit(text, path=None):
     sim = doc.get("simulation", {})
     if not isinstance(sim, dict):
         raise CircuitError(f"{src}: [simulation] must be a table")
-    for k in sim:
+    for k, v in sim.items():
         if k not in _SIM_KEYS:
             raise CircuitError(f"{src}: [simulation] unknown key {k!r} (allowed: {sorted(_SIM_KEYS)})")
+        # checked here, with the file named, even where the command line overrides it
+        if k == "decimation":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise CircuitError(f"{src}: [simulation] decimation must be an integer >= 1, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise CircuitError(f"{src}: [simulation] {k} must be a positive number [s], got {v!r}")
     net = circuit.compile()  # validate topology now
     bus = list(net.signals)
     probes = list(net.probes)

@@ -423,3 +423,14 @@ def test_device_name_must_load():
             make("NOPE")
         with pytest.raises(CircuitError, match="parameter device must be a power-module name"):
             make(5)
+
+
+def test_half_bridge_gate_names_must_be_strings():
+    """gate_hi / gate_lo: "" means the default name; 0.0 or None silently meant it too."""
+    from pwlsim.circuit import HalfBridge
+
+    assert HalfBridge("hb", "p", "0", "a").gate_hi == "hb.hi"
+    assert HalfBridge("hb", "p", "0", "a", gate_lo="g2").gate_lo == "g2"
+    for bad in (0.0, None, 1):
+        with pytest.raises(CircuitError, match="parameter gate_hi must be a gate name"):
+            HalfBridge("hb", "p", "0", "a", gate_hi=bad)

@@ -712,3 +712,14 @@ def test_an_ideal_diode_across_a_source_is_a_short_circuit():
         Resistor("R1", "a", "0", R=1.0))
     with pytest.raises(SimulationError, match="short circuit through V1, D1"):
         simulate(c, 1e-5, 1e-6)
+
+
+@pytest.mark.parametrize("x0", ["1", [True], ["1.0"]])
+def test_x0_of_strings_or_booleans_is_refused(x0):
+    """np.array('1', dtype=float) is 1.0: a string or a bool is no initial state."""
+    from pwlsim.circuit import Circuit, Inductor, Resistor, VoltageSource
+
+    c = Circuit("rl").add(VoltageSource("V1", "a", "0", value=1.0)).add(Resistor("R1", "a", "b", R=1.0)).add(
+        Inductor("L1", "b", "0", L=1e-3))
+    with pytest.raises(ParameterError, match=r"x0 must be 1 finite values \['I\(L1\)'\]"):
+        simulate(c, 1e-5, 1e-6, x0=x0)

@@ -720,6 +720,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
 
     # ---- state
     try:
+        if isinstance(x0, (str, bytes)) or (x0 is not None and np.asarray(x0).dtype.kind not in "iuf"):
+            raise TypeError  # "1", [True], objects: no initial state
         x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).ravel()
     except (TypeError, ValueError):
         raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got {x0!r}") from None

@@ -558,10 +558,12 @@ class HalfBridge(Component):
 
     def __post_init__(self):
         self._validate_nodes()
-        if not self.gate_hi:
-            object.__setattr__(self, "gate_hi", f"{self.name}.hi")
-        if not self.gate_lo:
-            object.__setattr__(self, "gate_lo", f"{self.name}.lo")
+        for g, default in (("gate_hi", f"{self.name}.hi"), ("gate_lo", f"{self.name}.lo")):
+            if getattr(self, g) == "":
+                object.__setattr__(self, g, default)
+            elif not isinstance(getattr(self, g), str):
+                raise CircuitError(f"{self.name}: parameter {g} must be a gate name (a string; \"\" for the "
+                                   f"default {default!r}), got {getattr(self, g)!r}")
         _gate_name(self.name, self.gate_hi)
         _gate_name(self.name, self.gate_lo)
         for p in ("V_ce0", "R_on", "V_f", "R_D"):

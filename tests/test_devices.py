@@ -469,3 +469,13 @@ def test_load_device_plecs_model(tmp_path):
     (tmp_path / "dev.toml").write_text('model = "plecs_xml"\nxml = "i.xml"\ndiode_xml = "d.xml"\nT_j_default = 25.0\n')
     d = load_device(tmp_path / "dev.toml")
     assert d.E_on(300.0, 500.0) == pytest.approx(0.0165, rel=1e-12)
+
+
+def test_plecs_on_state_voltage_against_the_current_is_refused():
+    """A conducting device absorbs power: negative on-state voltages at positive currents
+    (a sign error in the file) were folded to positive by abs()."""
+    body = (_energy_block("TurnOnLoss", I_AX, V_AX, T_AX, lambda i, v, T: float(REF.E_on(i, v)))
+            + _energy_block("TurnOffLoss", I_AX, V_AX, T_AX, lambda i, v, T: float(REF.E_off(i, v)))
+            + _cond_block(I_AX, T_AX, lambda i, T: -(0.0 if i == 0 else float(REF.v_T(i)))))
+    with pytest.raises(DeviceDataError, match="opposite sign to the positive currents"):
+        load_plecs_xml(_pkg("IGBT", "NEGV", body), diode=_diode_xml())

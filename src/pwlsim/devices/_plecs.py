@@ -268,6 +268,9 @@ def _onstate_table(grid, i_sign: int, where: str, name: str) -> OnStateTable:
     nz = sub[imag > 0]
     if np.any(nz > 0) and np.any(nz < 0):
         raise DeviceDataError(f"PLECS XML {where}/VoltageDrop: on-state voltages of both signs in one current half")
+    if np.any(nz * i_sign < 0):  # a conducting device absorbs power: v has the sign of i
+        raise DeviceDataError(f"PLECS XML {where}/VoltageDrop: on-state voltages of the opposite sign to the "
+                              f"{'positive' if i_sign > 0 else 'negative'} currents (the device would deliver power)")
     sub = np.abs(sub)
     if T.size == 1:
         return OnStateTable(imag, sub[:, 0], name=name)

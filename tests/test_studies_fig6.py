@@ -255,3 +255,16 @@ def test_step_halving_changes_no_category():
         for comp, cats in a[s]["simulated_W"].items():
             for k, v in cats.items():
                 assert b[s]["simulated_W"][comp][k] == pytest.approx(v, rel=5e-3), (s, comp, k)
+
+
+def test_whole_periods_are_whole_steps():
+    """At 1700 rpm (f_e = 141.67 Hz) 11 periods are 77,647.06 steps of 1 us: the tolerance
+    grew with the step count and let them pass (the window check then failed). 17 periods
+    are 120,000 steps."""
+    from pwlsim.studies._fig6 import whole_periods
+
+    for rpm, n in ((1700, 17), (1900, 19), (1500, 2)):
+        f_e = rpm / 60 * 5
+        got = whole_periods(f_e, 1e-6, 2)
+        k = got / f_e / 1e-6
+        assert got == n and abs(k - round(k)) < 1e-6, (rpm, got, k)

@@ -92,7 +92,7 @@ def whole_periods(f_e, dt, n_min, n_max=64):
     """Smallest n >= n_min electrical periods of frequency f_e [Hz] that span a whole number of steps dt."""
     for n in range(int(n_min), int(n_max) + 1):
         k = n / f_e / dt
-        if abs(k - round(k)) < 1e-6 * max(1.0, k):
+        if abs(k - round(k)) < 1e-6:  # in steps (a tolerance growing with k let 77,647.06 steps pass)
             return n
     raise ParameterError(f"fig6: no whole number of electrical periods ({1 / f_e:.6g} s) in {n_min}..{n_max} spans a "
                          f"whole number of steps dt = {dt:g} s; choose another dt or speed")

@@ -102,3 +102,73 @@ def test_a_bidirectional_switch_has_no_loss_model():
     del res.meta["device_kinds"]
     with pytest.raises(ParameterError, match="'conv.S' is a bidirectional Switch"):
         extract_losses(res, {"conv": load_device("FS400R12A2T4")})
+
+
+@pytest.fixture(scope="module")
+def leg_run():
+    """An ungated half bridge ``leg`` carrying a sine current (2 ms at 1 us)."""
+    from pwlsim.circuit import HalfBridge
+
+    c = Circuit("hb").add(VoltageSource("V", "p", "0", value=600.0)).add(HalfBridge("leg", "p", "0", "a"))
+    c.add(CurrentSource("I", "a", "0", waveform="sine", amplitude=100.0, frequency=1e3, phase=0.0))
+    return c, simulate(c, t_end=2e-3, dt=1e-6, probes=["V(a)"])
+
+
+def test_a_prefix_that_matches_no_device_is_refused(leg_run):
+    """A typo in a prefix read as zero losses ({'per_device': {}, 'converters': {}}):
+    refused, naming it and the prefixes the result has."""
+    from pwlsim.losses import loss_series
+
+    _, res = leg_run
+    for call in (lambda d: extract_losses(res, d), lambda d: loss_series(res, d, 1e-3)):
+        with pytest.raises(ParameterError, match=r"'legg'.*matches no device.*'leg' \(4 devices"):
+            call({"legg": DEV})
+        with pytest.raises(ParameterError, match="'inv'"):
+            call({"leg": DEV, "inv": DEV})
+    assert extract_losses(res, {"leg": DEV})["converters"]["leg"]["D_cond"] > 10.0
+
+
+@pytest.mark.parametrize("devices", ["FS400R12A2T4", ["leg"], None, {"leg": "FS400R12A2T4"}, {"leg": None}])
+def test_devices_must_map_prefixes_to_loss_models(leg_run, devices):
+    """A str, list or None for devices (or a device name for a model) raised
+    AttributeError or TypeError."""
+    from pwlsim.losses import loss_series
+
+    _, res = leg_run
+    for call in (lambda: extract_losses(res, devices), lambda: loss_series(res, devices, 1e-3)):
+        with pytest.raises(ParameterError, match=r"devices.* must be a (dict|loss model)"):
+            call()
+
+
+def test_loss_series_refuses_a_span_outside_the_record(leg_run):
+    """Bins before or after the record were zero losses (np.interp holds the integrals
+    constant there); a non-finite or non-numeric t0 / t1 raised ValueError or
+    OverflowError."""
+    from pwlsim.losses import loss_series
+
+    _, res = leg_run
+    with pytest.raises(ParameterError, match=r"t0 = -0.001 s is before the record"):
+        loss_series(res, {"leg": DEV}, 1e-3, t0=-1e-3)
+    with pytest.raises(ParameterError, match=r"t1 = 0.004 s is past the end of the record"):
+        loss_series(res, {"leg": DEV}, 1e-3, t1=4e-3)
+    for key, bad in (("t0", float("nan")), ("t1", float("inf")), ("t0", "x"), ("t1", [1e-3])):
+        with pytest.raises(ParameterError, match=f"loss_series: {key} must be"):
+            loss_series(res, {"leg": DEV}, 1e-3, **{key: bad})
+        with pytest.raises(ParameterError, match=f"extract_losses: {key} must be"):
+            extract_losses(res, {"leg": DEV}, **{key: bad})
+    # the whole record, given by its ends up to rounding, is still fine
+    ser = loss_series(res, {"leg": DEV}, 1e-3, t0=0.0, t1=res.t[-1] * (1 + 1e-15))
+    assert len(ser["t"]) == 2 and np.all(ser["leg"]["D_cond"] > 10.0)
+
+
+def test_a_run_without_conduction_integrals_is_refused(leg_run):
+    """settings={'integrals': False} records no integrals: a KeyError naming the
+    integral column became a ParameterError saying what the losses need."""
+    from pwlsim.losses import loss_series
+
+    c, _ = leg_run
+    res = simulate(c, t_end=2e-3, dt=1e-6, probes=["V(a)"], settings={"integrals": False})
+    with pytest.raises(ParameterError, match="conduction losses need the run's conduction integrals"):
+        extract_losses(res, {"leg": DEV})
+    with pytest.raises(ParameterError, match="conduction losses need the run's conduction integrals"):
+        loss_series(res, {"leg": DEV}, 1e-3)

@@ -38,6 +38,11 @@ CATEGORIES = ("T_cond", "D_cond", "T_sw", "D_rec")
 ZERO_CURRENT_TOLS = 10.0
 
 
+#: ``loss_series`` accepts a span that leaves the record by at most this fraction of
+#: ``max(1 s, |t|)``: rounding, not a window outside the record
+WINDOW_RTOL = 1e-12
+
+
 def _zero_current(result):
     return ZERO_CURRENT_TOLS * float(result.meta.get("i_tol", 1e-9))
 
@@ -72,6 +77,62 @@ def _energy(fn, i, v, i_zero):
     return np.where(i > i_zero, E, 0.0)
 
 
+#: what ``devices`` maps each converter prefix to: the methods extraction calls
+_MODEL_METHODS = ("E_on", "E_off", "E_rr", "E_cond_T", "E_cond_D")
+
+
+def _check_devices(result, devices, fn):
+    """``devices`` is a mapping of converter prefixes, each of a device in the record, to loss models.
+
+    Returns the set of prefixes of the record's devices. A prefix that matches no
+    device (a typo would read as zero losses), a value that is not a loss model, or a
+    ``devices`` that is not a mapping is a :class:`~pwlsim.ParameterError`.
+    """
+    from collections.abc import Mapping
+
+    if not isinstance(devices, Mapping):
+        raise ParameterError(f"{fn}: devices must be a dict mapping converter prefixes to loss models, e.g. "
+                             f"{{'inv': load_device('FS400R12A2T4')}}, got {type(devices).__name__} {devices!r:.80}")
+    present = {}
+    for name in result.device_names:
+        present.setdefault(name.split(".")[0], []).append(name)
+    unmatched = [p for p in devices if p not in present]
+    if unmatched:
+        shown = ", ".join(f"{p!r} ({len(n)} devices: {', '.join(n[:3])}{', ...' if len(n) > 3 else ''})"
+                          for p, n in present.items()) or "none"
+        raise ParameterError(f"{fn}: devices prefix {', '.join(map(repr, unmatched))} matches no device of the result; "
+                             f"its prefixes: {shown}")
+    for p, model in devices.items():
+        missing = [m for m in _MODEL_METHODS if not callable(getattr(model, m, None))]
+        if missing:
+            raise ParameterError(f"{fn}: devices[{p!r}] must be a loss model (ScalarDevice, TableDevice, "
+                                 f"load_device(...): with {', '.join(_MODEL_METHODS)}), got "
+                                 f"{type(model).__name__} {model!r:.60}")
+    return present
+
+
+def _check_integrals(result, name, fn):
+    """The run's conduction integrals of device ``name`` (a run with integrals off has none)."""
+    for col in (f"int_i({name})", f"int_i2({name})"):
+        if col not in result.integral_names:
+            raise ParameterError(f"{fn}: the result has no conduction integral {col!r}: conduction losses need the "
+                                 "run's conduction integrals (re-run with the integrals on, "
+                                 "settings={'integrals': True}, the default)")
+
+
+def _time(value, default, name, fn):
+    """A window limit as a finite float [s] (``default`` for None)."""
+    if value is None:
+        return float(default)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{fn}: {name} must be a number of seconds, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ParameterError(f"{fn}: {name} must be finite, got {value!r}")
+    return v
+
+
 def _window_index(t, t0, name):
     k = int(np.searchsorted(t, t0 - 1e-12 * max(1.0, abs(t0))))
     if k >= len(t) or abs(t[k] - t0) > 1e-9 * max(1.0, abs(t0)) + 1e-15:
@@ -91,10 +152,11 @@ def extract_losses(result, devices, t0=None, t1=None):
         Maps a converter prefix (the leading dotted part of device names, e.g.
         ``"inv"`` for ``inv.a.hi.T``) to a loss model (``ScalarDevice``,
         ``TableDevice``: anything with ``E_on``, ``E_off``, ``E_rr``, ``E_cond_T``,
-        ``E_cond_D``). Devices of other prefixes are ignored.
+        ``E_cond_D``). Every prefix must match a device of the result; devices of
+        other prefixes are ignored.
     t0, t1 : float, optional
-        Window [s] — choose a whole number of fundamental periods. Default: the
-        whole record.
+        Window [s], recorded instants — choose a whole number of fundamental
+        periods. Default: the whole record.
 
     Returns
     -------
@@ -102,12 +164,22 @@ def extract_losses(result, devices, t0=None, t1=None):
         ``{"per_device": {name: {"cond": W, "sw": W}}, "converters": {prefix:
         {"T_cond", "D_cond", "T_sw", "D_rec": W}}, "window": [t0, t1],
         "events_used": n}``.
+
+    Raises
+    ------
+    ParameterError
+        If ``devices`` is not a mapping of prefixes to loss models, a prefix matches
+        no device (the message lists the result's prefixes), ``t0`` / ``t1`` are not
+        finite numbers or not recorded instants with ``t1 > t0``, a device is a
+        bidirectional ``Switch``, or the run recorded no conduction integrals
+        (``settings={"integrals": False}``).
     """
     t = result.t
     if len(t) < 2:
         raise ParameterError("extract_losses: the result has fewer than two recorded instants")
-    t0 = t[0] if t0 is None else float(t0)
-    t1 = t[-1] if t1 is None else float(t1)
+    _check_devices(result, devices, "extract_losses")
+    t0 = _time(t0, t[0], "t0", "extract_losses")
+    t1 = _time(t1, t[-1], "t1", "extract_losses")
     if not t1 > t0:
         raise ParameterError(f"extract_losses: window end t1 = {t1} must exceed t0 = {t0}")
     k0, k1 = _window_index(t, t0, "t0"), _window_index(t, t1, "t1")
@@ -125,6 +197,7 @@ def extract_losses(result, devices, t0=None, t1=None):
             continue
         model = devices[prefix]
         _check_kind(name, kinds[d])
+        _check_integrals(result, name, "extract_losses")
         kind_T = kinds[d] == "T"
         e = ev[ev[:, 1] == d]
         used += len(e)
@@ -165,13 +238,20 @@ def loss_series(result, devices, dt_bin, t0=None, t1=None):
         recorded instant, where the cumulative conduction integrals are exact
         (otherwise they are interpolated linearly between recorded instants).
     t0, t1 : float, optional
-        Span [s]; default the whole record.
+        Span [s], inside the record; default the whole record.
 
     Returns
     -------
     dict
         ``{"t": bin centres [s], "edges": bin edges [s], prefix: {category: array [W]}}``.
         Switching and recovery energies are attributed to the bin of their event.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`extract_losses` for ``devices`` and the integrals; if ``dt_bin``,
+        ``t0`` or ``t1`` is not a finite number, the span leaves the record (bins
+        there would read as zero loss) or holds no whole bin.
     """
     t = result.t
     if len(t) < 2:
@@ -182,8 +262,15 @@ def loss_series(result, devices, dt_bin, t0=None, t1=None):
         raise ParameterError(f"loss_series: dt_bin must be a number, got {dt_bin!r}") from None
     if not np.isfinite(dt_bin) or dt_bin <= 0:
         raise ParameterError(f"loss_series: dt_bin must be finite and > 0, got {dt_bin!r}")
-    t0 = t[0] if t0 is None else float(t0)
-    t1 = t[-1] if t1 is None else float(t1)
+    _check_devices(result, devices, "loss_series")
+    t0 = _time(t0, t[0], "t0", "loss_series")
+    t1 = _time(t1, t[-1], "t1", "loss_series")
+    # (no padding: outside the record np.interp would hold the integrals constant, i.e. zero loss)
+    tol = WINDOW_RTOL * max(1.0, abs(float(t[0])), abs(float(t[-1])))
+    if t0 < t[0] - tol:
+        raise ParameterError(f"loss_series: t0 = {t0!r} s is before the record, which starts at t = {float(t[0])!r} s")
+    if t1 > t[-1] + tol:
+        raise ParameterError(f"loss_series: t1 = {t1!r} s is past the end of the record, t = {float(t[-1])!r} s")
     n = int(np.floor((t1 - t0) / dt_bin + 1e-9))
     if n < 1:
         raise ParameterError(f"loss_series: the span [{t0}, {t1}] s holds no whole bin of {dt_bin} s")
@@ -197,6 +284,7 @@ def loss_series(result, devices, dt_bin, t0=None, t1=None):
             continue
         model = devices[prefix]
         _check_kind(name, kinds[d])
+        _check_integrals(result, name, "loss_series")
         c = out.setdefault(prefix, {k: np.zeros(n) for k in CATEGORIES})
         ci = np.interp(edges, t, result.integral(f"int_i({name})"))
         ci2 = np.interp(edges, t, result.integral(f"int_i2({name})"))

@@ -278,3 +278,29 @@ def test_damaged_layout_is_a_result_file_error(tmp_path, where, attr, value):
         (f[where] if where else f).attrs[attr] = value
     with pytest.raises(ResultFileError, match="damaged"):
         load_result(p)
+
+
+@pytest.mark.parametrize("damage, what", [("nan", "non-finite"), ("inf", "non-finite"), ("swap", "t decreases")])
+def test_times_that_are_not_finite_or_decrease_are_a_result_file_error(tmp_path, damage, what):
+    """A file whose t holds a NaN (or decreases) loaded without complaint, and
+    ``pwlsim info`` summarised it with exit 0."""
+    p = tmp_path / "r.h5"
+    _run().save(p)
+    with h5py.File(p, "a") as f:
+        t = f["t"][...]
+        if damage == "swap":
+            t[500], t[501] = t[501], t[500]
+        else:
+            t[500] = float(damage)
+        f["t"][...] = t
+    with pytest.raises(ResultFileError, match=f"damaged.*{what}"):
+        load_result(p)
+
+
+@pytest.mark.parametrize("path", [None, 5, ["r.h5"]])
+def test_a_path_that_is_not_a_file_name_is_a_parameter_error(path):
+    """load_result(None) raised a TypeError from os.fspath."""
+    from pwlsim import ParameterError
+
+    with pytest.raises(ParameterError, match="load_result: path must be a file name"):
+        load_result(path)

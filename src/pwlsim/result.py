@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._errors import ResultFileError
+from ._errors import ParameterError, ResultFileError
 
 __all__ = ["Result", "ResultWriter", "EVENT_COLUMNS", "load_result"]
 
@@ -459,7 +459,8 @@ def _json_default(o):
 
 
 def _check_layout(r):
-    """The parts of a loaded result have the types and shapes a written one has (ValueError)."""
+    """The parts of a loaded result have the types and shapes a written one has, and its
+    times are finite and non-decreasing (ValueError)."""
     for what, names in (("signal names", r.signal_names), ("integral names", r.integral_names),
                         ("device names", r.device_names), ("state names", r.state_names)):
         if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
@@ -470,6 +471,15 @@ def _check_layout(r):
     n = r.t.shape[0] if r.t.ndim == 1 else -1
     if n < 0:
         raise ValueError("t is not 1-D")
+    if r.t.dtype.kind != "f":
+        raise ValueError(f"t is not floating-point (dtype {r.t.dtype})")
+    bad = np.flatnonzero(~np.isfinite(r.t))
+    if len(bad):
+        raise ValueError(f"t has {len(bad)} non-finite values, the first t[{bad[0]}] = {r.t[bad[0]]}")
+    back = np.flatnonzero(np.diff(r.t) < 0)
+    if len(back):
+        k = int(back[0])
+        raise ValueError(f"t decreases, from t[{k}] = {r.t[k]!r} to t[{k + 1}] = {r.t[k + 1]!r}")
     for what, a, cols in (("signals", r.signals, len(r.signal_names)), ("integrals", r.integrals, len(r.integral_names))):
         if a.ndim != 2 or a.shape != (n, cols):
             raise ValueError(f"{what} have shape {a.shape}, not ({n}, {cols})")
@@ -480,11 +490,28 @@ def _check_layout(r):
 def load_result(path):
     """Read a result file written by :meth:`Result.save` or a streaming run.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The result file (HDF5).
+
+    Returns
+    -------
+    Result
+        Its arrays, names, statistics, energy audit and meta; ``path`` set.
+
     Raises
     ------
+    ParameterError
+        If ``path`` is not a file name (str, bytes or path-like).
     ResultFileError
-        If the file does not exist or is not a pwlsim result.
+        If the file does not exist, cannot be read or is not a pwlsim result, or its
+        layout is damaged (parts missing, of the wrong type or shape, times that are
+        not finite or that decrease).
     """
+    if not isinstance(path, (str, bytes, os.PathLike)):
+        raise ParameterError(f"load_result: path must be a file name (str or path-like), got "
+                             f"{type(path).__name__} {path!r:.60}")
     path = os.fspath(path)
     if not os.path.exists(path):
         raise ResultFileError(f"no such result file: {path!r}")

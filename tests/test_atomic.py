@@ -1,6 +1,8 @@
 """Atomic study outputs: a failed write keeps the previous file and leaves no temporary file."""
 
 import json
+import os
+import stat
 
 import pytest
 
@@ -125,3 +127,35 @@ def test_a_failed_write_names_the_file_asked_for(tmp_path):
             raise PermissionError(errno.EACCES, "Permission denied", str(tmp))
     assert isinstance(info.value, PermissionError) and info.value.filename == str(p)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="POSIX FIFOs and symbolic links")
+def test_an_existing_path_that_is_not_a_regular_file_is_refused(tmp_path):
+    """The rename replaced whatever had the output's name: a symbolic link became a
+    regular file, a FIFO (or, as root, a device such as /dev/null) was removed."""
+    from pwlsim import ResultFileError
+
+    target = tmp_path / "target.json"
+    target.write_text("target")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    for p, kind in ((link, "a symbolic link"), (fifo, "a FIFO")):
+        with pytest.raises(ResultFileError, match=f"exists and is {kind}.*, not a regular file"):
+            write_text_atomic(p, "new")
+        with pytest.raises(ResultFileError, match=kind):
+            write_json_atomic(p, {"a": 1})
+    assert link.is_symlink() and target.read_text() == "target"
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    # one that appears while the file is written: refused before the rename, no temporary file left
+    late = tmp_path / "late.json"
+    with pytest.raises(ResultFileError, match="a FIFO"):
+        with atomic_path(late) as tmp:
+            tmp.write_text("x")
+            os.mkfifo(late)
+    assert stat.S_ISFIFO(os.lstat(late).st_mode)
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["fifo.json", "late.json", "link.json", "target.json"]
+    # a regular file is replaced as before
+    write_text_atomic(target, "new")
+    assert target.read_text() == "new"

@@ -5,6 +5,7 @@ import glob
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -157,3 +158,27 @@ def test_an_accuracy_warning_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(ln.startswith("pwlsim: ") and "not to be trusted" in ln for ln in err)
     assert sorted(ln.split()[1] for ln in err) == ["the", "this"]  # the energy audit, this circuit's time constants
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="POSIX FIFOs and symbolic links")
+@pytest.mark.parametrize("cmd", ["simulate", "export-spice"])
+def test_an_output_file_that_is_a_link_a_fifo_or_the_input_is_refused(tmp_path, capsys, cmd):
+    """The atomic rename replaced whatever had the output's name (a symbolic link, a
+    FIFO; as root --out /dev/null); and --out circuit.toml overwrote the circuit file."""
+    circuit = tmp_path / "circuit.toml"
+    circuit.write_text(open(BUCK).read())
+    before = circuit.read_text()
+    target = tmp_path / "target.out"
+    target.write_text("kept")
+    link = tmp_path / "link.out"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.out"
+    os.mkfifo(fifo)
+    opts = ["--t-end", "1e-4"] + (["--dt-max", "1e-7"] if cmd == "export-spice" else ["--no-progress"])
+    for out, words in ((circuit, "is the input file"), (link, "is a symbolic link"), (fifo, "is a FIFO")):
+        assert main([cmd, str(circuit), *opts, "--out", str(out)]) == 2
+        err = _err(capsys)
+        assert err.startswith("pwlsim: error: ") and words in err, err
+    assert circuit.read_text() == before and link.is_symlink() and target.read_text() == "kept"
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["circuit.toml", "fifo.out", "link.out", "target.out"]

@@ -4,6 +4,7 @@ import glob
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -304,3 +305,35 @@ def test_a_path_that_is_not_a_file_name_is_a_parameter_error(path):
 
     with pytest.raises(ParameterError, match="load_result: path must be a file name"):
         load_result(path)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="POSIX FIFOs and symbolic links")
+def test_an_output_path_that_is_not_a_regular_file_is_refused(tmp_path):
+    """The final rename replaced a symbolic link with a regular file and removed a FIFO
+    (as root, ``out="/dev/null"`` would have removed /dev/null)."""
+    from pwlsim.result import ResultWriter
+
+    r = _run()
+    target = tmp_path / "target.h5"
+    target.write_bytes(b"kept")
+    link = tmp_path / "link.h5"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.h5"
+    os.mkfifo(fifo)
+    for p, kind in ((link, "a symbolic link"), (fifo, "a FIFO")):
+        with pytest.raises(ResultFileError, match=f"exists and is {kind}.*, not a regular file"):
+            r.save(p)
+        with pytest.raises(ResultFileError, match=kind):
+            _run(out=p)
+    assert link.is_symlink() and target.read_bytes() == b"kept" and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    # one that appears during the run: refused at the rename, the temporary file removed
+    late = tmp_path / "late.h5"
+    w = ResultWriter(late, r.signal_names, r.integral_names, r.device_names, r.meta)
+    w.append_samples(r.t, r.signals, r.integrals)
+    os.mkfifo(late)
+    with pytest.raises(ResultFileError, match="a FIFO") as info:
+        w.finish(r.stats, r.energy)
+    assert not getattr(info.value, "hdf5_broken", False)
+    w.abort()
+    assert stat.S_ISFIFO(os.lstat(late).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["fifo.h5", "late.h5", "link.h5", "target.h5"]

@@ -16,7 +16,7 @@ import sys
 import threading
 import warnings
 
-from ._atomic import savefig_atomic, write_text_atomic
+from ._atomic import check_output_file, savefig_atomic, write_text_atomic
 from ._errors import Interrupted, PwlsimError
 
 __all__ = ["main"]
@@ -125,12 +125,19 @@ def _make_out_dir(path):
         raise PwlsimError(f"the output directory {path!r} is not writable")
 
 
-def _check_out_file(path):
-    """An output file's directory must exist, and the path must not be a directory."""
+def _check_out_file(path, inputs=()):
+    """An output file's directory must exist; the path must not be a directory, an
+    existing file other than a regular one (a link, a FIFO, a device: the atomic rename
+    would replace it), or one of the command's input files."""
     if not path or not os.path.basename(path):
         raise PwlsimError(f"--out {path!r}: give a file name")
+    for inp in inputs:
+        with contextlib.suppress(OSError):  # (a missing file is no input of this one)
+            if os.path.samefile(path, inp):
+                raise PwlsimError(f"--out {path!r} is the input file {inp!r}: give another name")
     if os.path.isdir(path):
         raise PwlsimError(f"--out {path!r} is a directory: give a file name")
+    check_output_file(path)
     out_dir = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(out_dir):
         raise PwlsimError(f"output directory {out_dir!r} does not exist")
@@ -210,7 +217,7 @@ def _cmd_simulate(a):
     if t_end is None or dt is None:
         raise PwlsimError(f"{a.circuit}: give --t-end and --dt (the file has no [simulation] defaults)")
     dec = a.decimation if a.decimation is not None else cf.simulation.get("decimation", 1)
-    _check_out_file(a.out)
+    _check_out_file(a.out, inputs=(a.circuit,))
     res = simulate(cf.circuit, t_end=t_end, dt=dt, controls=cf.controls, probes=a.probe, decimation=dec,
                    out=a.out, keep=False, progress=not a.no_progress and sys.stderr.isatty(),
                    settings={"specialise": a.specialise})
@@ -249,7 +256,7 @@ def _cmd_export_spice(a):
     t_end = a.t_end if a.t_end is not None else cf.simulation.get("t_end")
     if t_end is None:
         raise PwlsimError(f"{a.circuit}: give --t-end (the file has no [simulation] t_end)")
-    _check_out_file(a.out)
+    _check_out_file(a.out, inputs=(a.circuit,))
     txt = export_spice(cf.circuit, cf.controls, t_end, a.dt_max, probes=a.probe)
     _write_atomic(a.out, txt)
     print(f"{a.out}: ngspice netlist of {cf.circuit.name!r}, t_end {t_end:.6g} s, dt_max {a.dt_max:.3g} s")

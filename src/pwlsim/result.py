@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._atomic import check_output_file
 from ._errors import ParameterError, ResultFileError
 
 __all__ = ["Result", "ResultWriter", "EVENT_COLUMNS", "load_result"]
@@ -259,6 +260,7 @@ class ResultWriter:
             raise ResultFileError(f"output directory {d!r} does not exist")
         if os.path.isdir(self.path):
             raise ResultFileError(f"output path {self.path!r} is a directory: give a file name such as run.h5")
+        check_output_file(self.path)  # (the rename would replace a link, a FIFO or a device)
         import h5py  # (at first use: ~40 ms of import pwlsim, not needed to simulate)
 
         try:
@@ -424,9 +426,14 @@ class ResultWriter:
                 f.create_dataset("final_state", data=np.asarray(final_state))
                 f["final_state"].attrs["names"] = json.dumps(list(state_names))
             f.close()
-            os.replace(self.tmp, self.path)
 
         self._guarded(write)
+        # (the file is closed: a failed rename is a plain error, not a broken HDF5 file)
+        check_output_file(self.path)
+        try:
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise ResultFileError(f"cannot write {self.path!r}: {exc.strerror or exc}") from None
 
     def abort(self):
         import gc

@@ -469,3 +469,15 @@ def test_load_device_plecs_model(tmp_path):
     (tmp_path / "dev.toml").write_text('model = "plecs_xml"\nxml = "i.xml"\ndiode_xml = "d.xml"\nT_j_default = 25.0\n')
     d = load_device(tmp_path / "dev.toml")
     assert d.E_on(300.0, 500.0) == pytest.approx(0.0165, rel=1e-12)
+
+
+@pytest.mark.parametrize("body, key", [('xml = 5', "xml"), ('xml = ["i.xml"]', "xml"), ('xml = ""', "xml"),
+                                       ('xml = "i.xml"\ndiode_xml = 5', "diode_xml"),
+                                       ('xml = "i.xml"\ndiode_xml = true', "diode_xml")])
+def test_load_device_plecs_paths_must_be_strings(tmp_path, body, key):
+    """xml = 5 raised a TypeError (Path / int) from the loader."""
+    (tmp_path / "i.xml").write_text(_igbt_xml())
+    p = tmp_path / "dev.toml"
+    p.write_text(f'model = "plecs_xml"\n{body}\n')
+    with pytest.raises(DeviceDataError, match=rf"device file {re.escape(str(p))}: key {key} must be the path"):
+        load_device(p)

@@ -99,6 +99,10 @@ def device_from_dict(doc: dict, *, where: str = "<dict>", base_dir: Path | None 
         _check_keys(doc, _META | {"xml", "diode_xml", "T_j_default"}, where)
         if "xml" not in doc:
             raise DeviceDataError(f"device file {where}: missing key 'xml'")
+        for key in ("xml", "diode_xml"):
+            if key in doc and (not isinstance(doc[key], str) or not doc[key].strip()):
+                raise DeviceDataError(f"device file {where}: key {key} must be the path of a PLECS XML file "
+                                      f"(a non-empty string), got {doc[key]!r}")
         base = base_dir or Path.cwd()
         diode = doc.get("diode_xml")
         return load_plecs_xml(base / doc["xml"], diode=None if diode is None else base / diode, name=name,

@@ -347,6 +347,9 @@ def test_non_utf8_file_named(tmp_path):
 @pytest.mark.parametrize("dotted,value", [
     ("vehicle.M_car", 1e300), ("vehicle.rho_air", 1e200), ("converters.f_sw_dual", 1e12),
     ("vehicle.gear_ratio", 1e6),
+    # (battery.V_dual = 1e300 raised OverflowError in the drive-cycle model, pwlsim table4 a traceback)
+    ("battery.V_dual", 1e300), ("battery.V_conventional", 1e300), ("battery.R_int_dual", 1e300),
+    ("battery.R_int_conventional", 1e300),
 ])
 def test_absurd_finite_values_rejected_naming_the_key(doc, dotted, value):
     with pytest.raises(ScenarioError, match=re.escape(dotted) + r": must be <="):

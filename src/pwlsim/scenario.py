@@ -126,6 +126,13 @@ _UPPER_BOUNDS: dict[str, tuple[float, str]] = {
                                      "per-event loss model then exceeds any drive power"),
     "converters.f_sw_dual": (1e6, "1 MHz: far above IGBT modules (Table 1: <= ~50 kHz)"),
     "converters.f_sw_boost": (1e6, "1 MHz: far above IGBT modules (Table 1: <= ~50 kHz)"),
+    "battery.V_dual": (1e4, "10 kV: traction batteries are below ~1 kV, the modules of Table 1 block <= 1.2 kV"),
+    "battery.V_conventional": (1e4, "10 kV: traction batteries are below ~1 kV, the modules of Table 1 block "
+                               "<= 1.2 kV"),
+    "battery.R_int_dual": (100.0, "100 Ohm: traction packs have ~0.05-0.5 Ohm; a 400 V pack behind 100 Ohm "
+                           "delivers at most 400 W"),
+    "battery.R_int_conventional": (100.0, "100 Ohm: traction packs have ~0.05-0.5 Ohm; an 800 V pack behind "
+                                   "100 Ohm delivers at most 1.6 kW"),
 }
 #: Fastest speed [m/s] of a drive cycle (360 km/h: above any road-vehicle schedule).
 _V_CYCLE_MAX = 100.0

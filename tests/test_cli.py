@@ -182,3 +182,22 @@ def test_an_output_file_that_is_a_link_a_fifo_or_the_input_is_refused(tmp_path, 
     assert circuit.read_text() == before and link.is_symlink() and target.read_text() == "kept"
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
     assert sorted(os.listdir(tmp_path)) == ["circuit.toml", "fifo.out", "link.out", "target.out"]
+
+
+def test_every_warning_is_one_line(tmp_path, monkeypatch, capsys):
+    """An unwritable configuration cache's RuntimeWarning took two lines (Python's
+    format: the file and line, then the source line that issued it)."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(blocker / "cache"))  # (a directory inside a file)
+    assert main(["simulate", BUCK, "--t-end", "1e-4", "--no-progress", "--out", str(tmp_path / "r.h5")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pwlsim: warning: configuration cache not written to "), err
+    # another library's warning: one line too, with its category and origin
+    import warnings
+
+    from pwlsim.cli import _show_warning
+
+    _show_warning(UserWarning("something\n  odd"), UserWarning, "/x/y/lib.py", 12)
+    assert capsys.readouterr().err == "pwlsim: warning: something odd (UserWarning, lib.py:12)\n"
+    assert warnings.showwarning is not _show_warning  # (main put Python's back)

@@ -379,14 +379,26 @@ _raise_terminated._pwlsim_raise = True  # (pwlsim.simulate defers it to a kernel
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    """pwlsim's own warnings as one line on stderr (others as Python shows them)."""
+    """Every warning as one line on stderr.
+
+    An :class:`~pwlsim.AccuracyWarning` is its message (``pwlsim: ...``); any other
+    is ``pwlsim: warning: MESSAGE``, with the category and the place it was issued
+    from when it is not pwlsim's own (a message that starts ``pwlsim:``). Python's
+    own format took two lines, the second the source line that issued it.
+    """
     from ._errors import AccuracyWarning
 
+    msg = " ".join(str(message).split())
     if issubclass(category, AccuracyWarning):
-        msg = " ".join(str(message).split())
-        sys.stderr.write(f"{msg if msg.startswith('pwlsim:') else 'pwlsim: warning: ' + msg}\n")
+        text = msg if msg.startswith("pwlsim:") else "pwlsim: warning: " + msg
+    elif msg.startswith("pwlsim:"):
+        text = "pwlsim: warning: " + msg[len("pwlsim:"):].lstrip()
     else:
-        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+        text = f"pwlsim: warning: {msg} ({category.__name__}, {os.path.basename(str(filename))}:{lineno})"
+    try:
+        sys.stderr.write(text + "\n")
+    except (OSError, ValueError, AttributeError):  # (no stderr to write to: as Python's own showwarning)
+        pass
 
 
 def main(argv=None):

@@ -201,3 +201,14 @@ def test_every_warning_is_one_line(tmp_path, monkeypatch, capsys):
     _show_warning(UserWarning("something\n  odd"), UserWarning, "/x/y/lib.py", 12)
     assert capsys.readouterr().err == "pwlsim: warning: something odd (UserWarning, lib.py:12)\n"
     assert warnings.showwarning is not _show_warning  # (main put Python's back)
+
+
+@pytest.mark.parametrize("scenario", ["missing.toml", "bad.toml"])
+def test_reproduce_with_a_bad_scenario_makes_no_output_directory(tmp_path, capsys, scenario):
+    """The output directory was made before the scenario was loaded: a missing or bad
+    scenario left an empty one behind."""
+    (tmp_path / "bad.toml").write_text("unknown_key = 1\n")
+    out = tmp_path / "out" / "nested"
+    assert main(["reproduce", "--quick", "--scenario", str(tmp_path / scenario), "--out", str(out)]) == 2
+    assert _err(capsys).startswith("pwlsim: error: ")
+    assert not (tmp_path / "out").exists()

@@ -363,8 +363,10 @@ def _cmd_cycle_switching(a):
 
 
 def _cmd_reproduce(a):
+    from .scenario import load_scenario
     from .studies._reproduce import run_reproduce
 
+    load_scenario(a.scenario)  # (a missing or bad scenario stops before the output directory is made)
     _make_out_dir(a.out)
     out = run_reproduce(a.out, a.scenario, quick=a.quick, progress=sys.stderr.isatty())
     print(f"wrote {os.path.join(a.out, 'REPORT.md')} ({', '.join(f'{k} {v:.1f} s' for k, v in out['wall_s'].items())})")

@@ -5,6 +5,7 @@ import glob
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -157,3 +158,57 @@ def test_an_accuracy_warning_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(ln.startswith("pwlsim: ") and "not to be trusted" in ln for ln in err)
     assert sorted(ln.split()[1] for ln in err) == ["the", "this"]  # the energy audit, this circuit's time constants
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="POSIX FIFOs and symbolic links")
+@pytest.mark.parametrize("cmd", ["simulate", "export-spice"])
+def test_an_output_file_that_is_a_link_a_fifo_or_the_input_is_refused(tmp_path, capsys, cmd):
+    """The atomic rename replaced whatever had the output's name (a symbolic link, a
+    FIFO; as root --out /dev/null); and --out circuit.toml overwrote the circuit file."""
+    circuit = tmp_path / "circuit.toml"
+    circuit.write_text(open(BUCK).read())
+    before = circuit.read_text()
+    target = tmp_path / "target.out"
+    target.write_text("kept")
+    link = tmp_path / "link.out"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.out"
+    os.mkfifo(fifo)
+    opts = ["--t-end", "1e-4"] + (["--dt-max", "1e-7"] if cmd == "export-spice" else ["--no-progress"])
+    for out, words in ((circuit, "is the input file"), (link, "is a symbolic link"), (fifo, "is a FIFO")):
+        assert main([cmd, str(circuit), *opts, "--out", str(out)]) == 2
+        err = _err(capsys)
+        assert err.startswith("pwlsim: error: ") and words in err, err
+    assert circuit.read_text() == before and link.is_symlink() and target.read_text() == "kept"
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["circuit.toml", "fifo.out", "link.out", "target.out"]
+
+
+def test_every_warning_is_one_line(tmp_path, monkeypatch, capsys):
+    """An unwritable configuration cache's RuntimeWarning took two lines (Python's
+    format: the file and line, then the source line that issued it)."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("PWLSIM_CACHE_DIR", str(blocker / "cache"))  # (a directory inside a file)
+    assert main(["simulate", BUCK, "--t-end", "1e-4", "--no-progress", "--out", str(tmp_path / "r.h5")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pwlsim: warning: configuration cache not written to "), err
+    # another library's warning: one line too, with its category and origin
+    import warnings
+
+    from pwlsim.cli import _show_warning
+
+    _show_warning(UserWarning("something\n  odd"), UserWarning, "/x/y/lib.py", 12)
+    assert capsys.readouterr().err == "pwlsim: warning: something odd (UserWarning, lib.py:12)\n"
+    assert warnings.showwarning is not _show_warning  # (main put Python's back)
+
+
+@pytest.mark.parametrize("scenario", ["missing.toml", "bad.toml"])
+def test_reproduce_with_a_bad_scenario_makes_no_output_directory(tmp_path, capsys, scenario):
+    """The output directory was made before the scenario was loaded: a missing or bad
+    scenario left an empty one behind."""
+    (tmp_path / "bad.toml").write_text("unknown_key = 1\n")
+    out = tmp_path / "out" / "nested"
+    assert main(["reproduce", "--quick", "--scenario", str(tmp_path / scenario), "--out", str(out)]) == 2
+    assert _err(capsys).startswith("pwlsim: error: ")
+    assert not (tmp_path / "out").exists()

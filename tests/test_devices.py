@@ -479,3 +479,15 @@ def test_plecs_on_state_voltage_against_the_current_is_refused():
             + _cond_block(I_AX, T_AX, lambda i, T: -(0.0 if i == 0 else float(REF.v_T(i)))))
     with pytest.raises(DeviceDataError, match="opposite sign to the positive currents"):
         load_plecs_xml(_pkg("IGBT", "NEGV", body), diode=_diode_xml())
+
+
+@pytest.mark.parametrize("body, key", [('xml = 5', "xml"), ('xml = ["i.xml"]', "xml"), ('xml = ""', "xml"),
+                                       ('xml = "i.xml"\ndiode_xml = 5', "diode_xml"),
+                                       ('xml = "i.xml"\ndiode_xml = true', "diode_xml")])
+def test_load_device_plecs_paths_must_be_strings(tmp_path, body, key):
+    """xml = 5 raised a TypeError (Path / int) from the loader."""
+    (tmp_path / "i.xml").write_text(_igbt_xml())
+    p = tmp_path / "dev.toml"
+    p.write_text(f'model = "plecs_xml"\n{body}\n')
+    with pytest.raises(DeviceDataError, match=rf"device file {re.escape(str(p))}: key {key} must be the path"):
+        load_device(p)

@@ -4,6 +4,7 @@ import glob
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -278,3 +279,61 @@ def test_damaged_layout_is_a_result_file_error(tmp_path, where, attr, value):
         (f[where] if where else f).attrs[attr] = value
     with pytest.raises(ResultFileError, match="damaged"):
         load_result(p)
+
+
+@pytest.mark.parametrize("damage, what", [("nan", "non-finite"), ("inf", "non-finite"), ("swap", "t decreases")])
+def test_times_that_are_not_finite_or_decrease_are_a_result_file_error(tmp_path, damage, what):
+    """A file whose t holds a NaN (or decreases) loaded without complaint, and
+    ``pwlsim info`` summarised it with exit 0."""
+    p = tmp_path / "r.h5"
+    _run().save(p)
+    with h5py.File(p, "a") as f:
+        t = f["t"][...]
+        if damage == "swap":
+            t[500], t[501] = t[501], t[500]
+        else:
+            t[500] = float(damage)
+        f["t"][...] = t
+    with pytest.raises(ResultFileError, match=f"damaged.*{what}"):
+        load_result(p)
+
+
+@pytest.mark.parametrize("path", [None, 5, ["r.h5"]])
+def test_a_path_that_is_not_a_file_name_is_a_parameter_error(path):
+    """load_result(None) raised a TypeError from os.fspath."""
+    from pwlsim import ParameterError
+
+    with pytest.raises(ParameterError, match="load_result: path must be a file name"):
+        load_result(path)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="POSIX FIFOs and symbolic links")
+def test_an_output_path_that_is_not_a_regular_file_is_refused(tmp_path):
+    """The final rename replaced a symbolic link with a regular file and removed a FIFO
+    (as root, ``out="/dev/null"`` would have removed /dev/null)."""
+    from pwlsim.result import ResultWriter
+
+    r = _run()
+    target = tmp_path / "target.h5"
+    target.write_bytes(b"kept")
+    link = tmp_path / "link.h5"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.h5"
+    os.mkfifo(fifo)
+    for p, kind in ((link, "a symbolic link"), (fifo, "a FIFO")):
+        with pytest.raises(ResultFileError, match=f"exists and is {kind}.*, not a regular file"):
+            r.save(p)
+        with pytest.raises(ResultFileError, match=kind):
+            _run(out=p)
+    assert link.is_symlink() and target.read_bytes() == b"kept" and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    # one that appears during the run: refused at the rename, the temporary file removed
+    late = tmp_path / "late.h5"
+    w = ResultWriter(late, r.signal_names, r.integral_names, r.device_names, r.meta)
+    w.append_samples(r.t, r.signals, r.integrals)
+    os.mkfifo(late)
+    with pytest.raises(ResultFileError, match="a FIFO") as info:
+        w.finish(r.stats, r.energy)
+    assert not getattr(info.value, "hdf5_broken", False)
+    w.abort()
+    assert stat.S_ISFIFO(os.lstat(late).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["fifo.h5", "late.h5", "link.h5", "target.h5"]

@@ -128,7 +128,7 @@ def test_a_prefix_that_matches_no_device_is_refused(leg_run):
     assert extract_losses(res, {"leg": DEV})["converters"]["leg"]["D_cond"] > 10.0
 
 
-@pytest.mark.parametrize("devices", ["FS400R12A2T4", ["leg"], None, {"leg": "FS400R12A2T4"}, {"leg": None}])
+@pytest.mark.parametrize("devices", ["FS400R12A2T4", ["leg"], {"leg": "FS400R12A2T4"}, {"leg": None}])
 def test_devices_must_map_prefixes_to_loss_models(leg_run, devices):
     """A str, list or None for devices (or a device name for a model) raised
     AttributeError or TypeError."""
@@ -172,3 +172,22 @@ def test_a_run_without_conduction_integrals_is_refused(leg_run):
         extract_losses(res, {"leg": DEV})
     with pytest.raises(ParameterError, match="conduction losses need the run's conduction integrals"):
         loss_series(res, {"leg": DEV}, 1e-3)
+
+
+def test_devices_default_to_the_modules_the_components_name(leg_run):
+    """devices=None takes the module each component names (device=...); it was a field
+    nothing read. Without one, the error says how to give devices."""
+    from pwlsim.circuit import HalfBridge
+    from pwlsim.losses import loss_series
+
+    _, res = leg_run
+    with pytest.raises(ParameterError, match="no component of the run names its power module"):
+        extract_losses(res)
+    c = Circuit("hb").add(VoltageSource("V", "p", "0", value=600.0)).add(
+        HalfBridge("leg", "p", "0", "a", device="FS400R12A2T4"))
+    c.add(CurrentSource("I", "a", "0", waveform="sine", amplitude=100.0, frequency=1e3, phase=0.0))
+    named = simulate(c, t_end=2e-3, dt=1e-6, probes=["V(a)"])
+    assert named.meta["device_modules"] == {"leg": "FS400R12A2T4"}
+    assert extract_losses(named) == extract_losses(named, {"leg": DEV}) == extract_losses(res, {"leg": DEV})
+    a, b = loss_series(named, None, 1e-3), loss_series(named, {"leg": DEV}, 1e-3)
+    np.testing.assert_array_equal(a["leg"]["D_cond"], b["leg"]["D_cond"])

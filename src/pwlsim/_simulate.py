@@ -755,6 +755,8 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         "controls": [repr(c) for c in controls],
         "components": _component_reprs(net),
         "device_kinds": [net.prims[k].kind for k in ss.devs],
+        # the power module each switching component names (its `device`): extract_losses' default
+        "device_modules": {c.name: c.device for c in net.components if getattr(c, "device", "")},
         "i_tol": st.i_tol,
     }
     chunks_rec, chunks_ev, chunks_evm = [], [], []

@@ -478,7 +478,9 @@ class Transistor(Component):
     antiparallel : bool, optional
         Include the anti-parallel diode. Default True.
     device : str, optional
-        Name of the power module whose loss data apply (see :mod:`pwlsim.devices`).
+        Power module whose loss data apply: a bundled name or a device file
+        (:func:`pwlsim.devices.load_device`); :func:`pwlsim.losses.extract_losses`
+        uses it where no ``devices`` mapping is given.
     """
 
     name: str
@@ -541,7 +543,8 @@ class HalfBridge(Component):
     V_ce0, R_on, V_f, R_D : float, optional
         Electrical on-state model of every transistor and diode (0: ideal).
     device : str, optional
-        Power-module name for loss extraction.
+        Power module of its devices (as :class:`Transistor`'s ``device``): the loss
+        model :func:`pwlsim.losses.extract_losses` uses where no ``devices`` is given.
     """
 
     name: str
@@ -604,7 +607,8 @@ class ThreePhaseInverter(Component):
     V_ce0, R_on, V_f, R_D : float, optional
         Electrical on-state model of every device (0: ideal).
     device : str, optional
-        Power-module name for loss extraction.
+        Power module of its devices (as :class:`Transistor`'s ``device``): the loss
+        model :func:`pwlsim.losses.extract_losses` uses where no ``devices`` is given.
     """
 
     name: str

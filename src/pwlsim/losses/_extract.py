@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import DeviceDataError, ParameterError
 
 __all__ = ["extract_losses", "loss_series", "CATEGORIES"]
 
@@ -79,6 +79,24 @@ def _energy(fn, i, v, i_zero):
 
 #: what ``devices`` maps each converter prefix to: the methods extraction calls
 _MODEL_METHODS = ("E_on", "E_off", "E_rr", "E_cond_T", "E_cond_D")
+
+
+def _named_modules(result, fn):
+    """``{component: loss model}`` of the components that name their module (``device=``)."""
+    from ..devices import load_device
+
+    mods = result.meta.get("device_modules") or {}
+    if not mods:
+        raise ParameterError(f"{fn}: no devices given, and no component of the run names its power module "
+                             "(e.g. ThreePhaseInverter(..., device='FS400R12A2T4')): give devices={prefix: loss "
+                             "model}, e.g. {'inv': load_device('FS400R12A2T4')}")
+    out = {}
+    for comp, name in mods.items():
+        try:
+            out[comp] = load_device(name)
+        except DeviceDataError as exc:
+            raise ParameterError(f"{fn}: component {comp!r} names device {name!r}: {exc}") from None
+    return out
 
 
 def _check_devices(result, devices, fn):
@@ -141,19 +159,21 @@ def _window_index(t, t0, name):
     return k
 
 
-def extract_losses(result, devices, t0=None, t1=None):
+def extract_losses(result, devices=None, t0=None, t1=None):
     """Average losses [W] of every device over ``[t0, t1]``, and per-converter category totals.
 
     Parameters
     ----------
     result : Result
         A simulation result (events, integrals and record times).
-    devices : dict
+    devices : dict, optional
         Maps a converter prefix (the leading dotted part of device names, e.g.
         ``"inv"`` for ``inv.a.hi.T``) to a loss model (``ScalarDevice``,
         ``TableDevice``: anything with ``E_on``, ``E_off``, ``E_rr``, ``E_cond_T``,
         ``E_cond_D``). Every prefix must match a device of the result; devices of
-        other prefixes are ignored.
+        other prefixes are ignored. Default: the modules the circuit's components
+        name (``Transistor``, ``HalfBridge``, ``ThreePhaseInverter`` with
+        ``device=``), each through :func:`pwlsim.devices.load_device`.
     t0, t1 : float, optional
         Window [s], recorded instants — choose a whole number of fundamental
         periods. Default: the whole record.
@@ -177,6 +197,8 @@ def extract_losses(result, devices, t0=None, t1=None):
     t = result.t
     if len(t) < 2:
         raise ParameterError("extract_losses: the result has fewer than two recorded instants")
+    if devices is None:
+        devices = _named_modules(result, "extract_losses")
     _check_devices(result, devices, "extract_losses")
     t0 = _time(t0, t[0], "t0", "extract_losses")
     t1 = _time(t1, t[-1], "t1", "extract_losses")
@@ -231,8 +253,9 @@ def loss_series(result, devices, dt_bin, t0=None, t1=None):
     Parameters
     ----------
     result : Result
-    devices : dict
-        Converter prefix -> loss model, as for :func:`extract_losses`.
+    devices : dict or None
+        Converter prefix -> loss model, as for :func:`extract_losses` (None: the
+        modules the components name).
     dt_bin : float
         Bin width [s]; a multiple of the record interval makes every bin edge a
         recorded instant, where the cumulative conduction integrals are exact
@@ -262,6 +285,8 @@ def loss_series(result, devices, dt_bin, t0=None, t1=None):
         raise ParameterError(f"loss_series: dt_bin must be a number, got {dt_bin!r}") from None
     if not np.isfinite(dt_bin) or dt_bin <= 0:
         raise ParameterError(f"loss_series: dt_bin must be finite and > 0, got {dt_bin!r}")
+    if devices is None:
+        devices = _named_modules(result, "loss_series")
     _check_devices(result, devices, "loss_series")
     t0 = _time(t0, t[0], "t0", "loss_series")
     t1 = _time(t1, t[-1], "t1", "loss_series")

@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import CircuitError, ParameterError
 from ..kernel._blocks import BLK_BOOST, BLK_DUAL, BLK_FC, BLK_FOC, BLK_PROFILE, BLK_SPEED, BLK_SUPERVISOR
-from ._pwm import _ZERO_SEQ, ControlBlock, _gate, _inverter_gates, _num
+from ._pwm import _ZERO_SEQ, ControlBlock, _choice, _gate, _inverter_gates, _num
 
 __all__ = ["FOC", "BoostCurrentControl", "DualInverterControl", "FuelCellThevenin", "SupervisorBlock", "SpeedProfile",
            "MechanicalLoad", "SignalProfile"]
@@ -147,8 +147,7 @@ class FOC(ControlBlock):
 
     def __post_init__(self):
         _pmsm("FOC", self.machine)
-        if self.zero_sequence not in _ZERO_SEQ:
-            raise ParameterError(f"FOC: zero_sequence must be one of {list(_ZERO_SEQ)}, got {self.zero_sequence!r}")
+        _choice("FOC", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         if not isinstance(self.pulse_inhibit, (bool, np.bool_)):
             raise ParameterError(f"FOC: pulse_inhibit must be True or False, got {self.pulse_inhibit!r}")
         _num("FOC", "f_c", self.f_c, 0.0, None, lo_open=True)
@@ -159,8 +158,7 @@ class FOC(ControlBlock):
         _num("FOC", "alpha_c", self.alpha_c, 0.0)
         _num("FOC", "k_fw", self.k_fw, 0.0)
         _num("FOC", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
-        if self.sampling not in _SAMPLING:
-            raise ParameterError(f"FOC: sampling must be one of {list(_SAMPLING)}, got {self.sampling!r}")
+        _choice("FOC", "sampling", self.sampling, _SAMPLING)
         if self.delay not in (0, 1):
             raise ParameterError(f"FOC: delay must be 0 or 1, got {self.delay!r}")
 
@@ -353,16 +351,14 @@ class DualInverterControl(ControlBlock):
 
     def __post_init__(self):
         _pmsm("DualInverterControl", self.machine)
-        if self.zero_sequence not in _ZERO_SEQ:
-            raise ParameterError(f"DualInverterControl: zero_sequence must be one of {list(_ZERO_SEQ)}")
+        _choice("DualInverterControl", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         for p in ("f_c", "u_fc", "u_bat"):
             _num("DualInverterControl", p, getattr(self, p), 0.0, None, lo_open=True)
         _num("DualInverterControl", "P_fc_ref", self.P_fc_ref, 0.0)
         _num("DualInverterControl", "m_max", self.m_max, 0.0, 1.2, lo_open=True)
         _num("DualInverterControl", "k_fw", self.k_fw, 0.0)
         _num("DualInverterControl", "fw_margin", self.fw_margin, 0.0, 1.0, lo_open=True)
-        if self.sampling not in _SAMPLING:
-            raise ParameterError(f"DualInverterControl: sampling must be one of {list(_SAMPLING)}")
+        _choice("DualInverterControl", "sampling", self.sampling, _SAMPLING)
         if self.delay not in (0, 1):
             raise ParameterError("DualInverterControl: delay must be 0 or 1")
         if not getattr(self.machine, "open_winding", False):

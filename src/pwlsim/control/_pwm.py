@@ -54,16 +54,34 @@ def _gate(netlist, owner, name):
 
 
 def _num(owner, pname, v, lo=None, hi=None, lo_open=False):
+    """``v`` as a float, or a :class:`ParameterError` naming ``owner`` and ``pname``.
+
+    Refuses what is not a number (strings and bools too, which ``float()`` would
+    take), a Python integer beyond the float range, a non-finite value, and one
+    outside ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``; ``None``: unbounded).
+    """
     if isinstance(v, (bool, np.bool_, str, bytes)):  # (float() would take them)
         raise ParameterError(f"{owner}: {pname} must be a number, got {v!r}")
     try:
         f = float(v)
     except (TypeError, ValueError):
         raise ParameterError(f"{owner}: {pname} must be a number, got {v!r}") from None
+    except OverflowError:  # (an int beyond 1.8e308; its repr may be hundreds of digits)
+        raise ParameterError(f"{owner}: {pname} is beyond the float range (|{pname}| > 1.8e308)") from None
     if not math.isfinite(f) or (lo is not None and (f < lo or (lo_open and f == lo))) or (hi is not None and f > hi):
         rng = f"{'(' if lo_open else '['}{lo}, {hi}]"
         raise ParameterError(f"{owner}: {pname} = {v!r} is outside {rng}")
     return f
+
+
+def _choice(owner, pname, v, options):
+    """``v`` if it is one of the names ``options`` (a mapping's keys), else a :class:`ParameterError`.
+
+    (A list or other unhashable value would raise ``TypeError`` from ``in``.)
+    """
+    if not isinstance(v, str) or v not in options:
+        raise ParameterError(f"{owner}: {pname} must be one of {list(options)}, got {v!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -221,14 +239,12 @@ class SPWM3(ControlBlock):
     def __post_init__(self):
         _num("SPWM3", "f_c", self.f_c, 0.0, None, lo_open=True)
         _num("SPWM3", "m", self.m, 0.0, 1.5)
-        if self.zero_sequence not in _ZERO_SEQ:
-            raise ParameterError(f"SPWM3: zero_sequence must be one of {list(_ZERO_SEQ)}, got {self.zero_sequence!r}")
+        _choice("SPWM3", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         _num("SPWM3", "f_e", self.f_e, 0.0)
         _num("SPWM3", "theta0", self.theta0)
         _num("SPWM3", "t_c0", self.t_c0)
         _num("SPWM3", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
-        if self.sampling not in _SAMPLING:
-            raise ParameterError(f"SPWM3: sampling must be one of {list(_SAMPLING)}, got {self.sampling!r}")
+        _choice("SPWM3", "sampling", self.sampling, _SAMPLING)
 
     def gates(self):
         return _inverter_gates(self.inverter)

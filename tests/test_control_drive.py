@@ -8,8 +8,9 @@ traceback or NaN.
 import numpy as np
 import pytest
 
-from pwlsim import ParameterError
-from pwlsim.control import FOC, DualInverterControl
+from pwlsim import ParameterError, simulate
+from pwlsim.circuit import Circuit, HalfBridge, Inductor, VoltageSource
+from pwlsim.control import FOC, BoostCurrentControl, DualInverterControl
 from pwlsim.machines import PMSM, PMSMParams
 
 MOTOR = PMSMParams()
@@ -36,3 +37,47 @@ def test_an_option_of_the_wrong_type_is_a_parameter_error(make, owner, pname, ba
     # a list gave "TypeError: unhashable type" from `in` on the options' dict
     with pytest.raises(ParameterError, match=rf"{owner}: {pname} must be one of \[.*\], got "):
         make(**{pname: bad})
+
+
+# --------------------------------------------------------------------------- boost
+
+
+def _boost_circuit():
+    return (Circuit("b").add(VoltageSource("Vin", "fc", "0", value=200.0)).add(Inductor("Lb", "fc", "sw", L=0.3e-3))
+            .add(HalfBridge("boost", "p", "0", "sw")).add(VoltageSource("Vbat", "p", "0", value=400.0)))
+
+
+def _boost(**kw):
+    return BoostCurrentControl(**{**dict(gate="boost.lo", inductor="Lb", v_in_probe="V(fc)", f_sw=20e3, L=0.3e-3,
+                                         v_out=400.0, i_ref=50.0), **kw})
+
+
+@pytest.mark.parametrize("pname, bad, msg", [
+    ("t0", float("nan"), "must be a finite number"), ("t0", float("inf"), "must be a finite number"),
+    ("t0", "x", "must be a number"),
+    ("t0", 1e300, r"more than 1e\+09 periods"), ("t0", -1e300, r"more than 1e\+09 periods"),
+    ("alpha_c", float("nan"), r"must be a finite number in \[0.0, None\]"), ("alpha_c", -1e5, "is outside"),
+    ("alpha_c", float("inf"), "must be a finite number"),
+    ("alpha_c", "x", "must be a number"), ("alpha_c", True, "must be a number"),
+])
+def test_boost_refuses_a_bad_phase_or_bandwidth(pname, bad, msg):
+    # t0 / alpha_c = nan, inf, 1e300 or a negative alpha_c gave a controller that never
+    # switched (0 A, no events), silently
+    with pytest.raises(ParameterError, match=f"BoostCurrentControl: {pname}.*{msg}"):
+        _boost(**{pname: bad})
+
+
+def test_boost_negative_t0_is_a_phase_shift_as_for_pwm():
+    """t0 = -1 s (20000 periods before t = 0) overflowed the gate-edge queue; it is the
+    phase of t0 = 0, and t0 = -1 s - 0.3 periods that of -0.3 periods (PWM's rule)."""
+    T = 1 / 20e3
+    kw = dict(t_end=1e-3, dt=1e-6, probes=["I(Lb)"])
+    for far, near in ((-1.0, 0.0), (-1.0 - 0.3 * T, -0.3 * T)):
+        a = simulate(_boost_circuit(), controls=[_boost(t0=far)], **kw)
+        b = simulate(_boost_circuit(), controls=[_boost(t0=near)], **kw)
+        assert a.stats["events"] > 40  # (it switches: 20 periods)
+        np.testing.assert_allclose(a.events[:, 0], b.events[:, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a["I(Lb)"], b["I(Lb)"], rtol=1e-9, atol=1e-9)
+    # a positive t0 is the first carrier minimum, as before: the gate is off until then
+    c = simulate(_boost_circuit(), controls=[_boost(t0=0.5e-3)], **kw)
+    assert c.events[0, 0] == pytest.approx(0.5e-3, abs=1e-12)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import CircuitError, ParameterError
 from ..kernel._blocks import BLK_BOOST, BLK_DUAL, BLK_FC, BLK_FOC, BLK_PROFILE, BLK_SPEED, BLK_SUPERVISOR
-from ._pwm import _ZERO_SEQ, ControlBlock, _choice, _gate, _inverter_gates, _num
+from ._pwm import _ZERO_SEQ, ControlBlock, _choice, _gate, _inverter_gates, _last_start, _num, _phase
 
 __all__ = ["FOC", "BoostCurrentControl", "DualInverterControl", "FuelCellThevenin", "SupervisorBlock", "SpeedProfile",
            "MechanicalLoad", "SignalProfile"]
@@ -216,9 +216,14 @@ class BoostCurrentControl(ControlBlock):
         Bus signal with the FC power reference [W]; the current reference is then
         P_ref / v_in.
     alpha_c : float
-        Bandwidth [rad/s]; default 2π f_sw / 20.
+        Bandwidth [rad/s], >= 0; 0: the default 2π f_sw / 20.
     d_max : float
         Duty-cycle limit.
+    t0 : float
+        A carrier minimum [s] (the centre of an on-interval), as :class:`PWM`'s ``t0``:
+        t0 >= 0 is the first, the controller's first sample (the gate is off before
+        it); t0 < 0 is a phase shift, the controller starting at the last carrier
+        minimum at or before t = 0. At most 1e9 periods from t = 0.
     """
 
     gate: str
@@ -244,6 +249,8 @@ class BoostCurrentControl(ControlBlock):
                                  f"p_ref_signal (a power reference on the bus), not both (i_ref = {self.i_ref!r}, "
                                  f"p_ref_signal = {self.p_ref_signal!r})")
         _num("BoostCurrentControl", "d_max", self.d_max, 0.0, 1.0, lo_open=True)
+        _num("BoostCurrentControl", "alpha_c", self.alpha_c, 0.0)
+        _phase("BoostCurrentControl", "t0", self.t0, self.f_sw)
         _probe_kind("BoostCurrentControl", "v_in_probe", self.v_in_probe, "V")
         if self.v_out_probe:
             _probe_kind("BoostCurrentControl", "v_out_probe", self.v_out_probe, "V")
@@ -270,10 +277,11 @@ class BoostCurrentControl(ControlBlock):
         kp = alpha * self.L
         ki = alpha**2 * self.L / 10
         p_bus = _bus(bus, self.p_ref_signal) if self.p_ref_signal else -1
-        par = [self.f_sw, self.t0, _gate(netlist, "BoostCurrentControl", self.gate), _row(probes, f"I({self.inductor})"),
+        t0 = _last_start(self.t0, self.f_sw)  # (t0 < 0: a phase shift)
+        par = [self.f_sw, t0, _gate(netlist, "BoostCurrentControl", self.gate), _row(probes, f"I({self.inductor})"),
                _row(probes, self.v_in_probe), _row(probes, self.v_out_probe) if self.v_out_probe else -1, self.v_out,
                kp, ki, self.i_ref, p_bus, _bus(bus, f"{self.gate}.duty"), _bus(bus, f"{self.gate}.i_ref"), self.d_max]
-        return BLK_BOOST, np.array(par, float), 3, self.t0
+        return BLK_BOOST, np.array(par, float), 3, t0
 
 
 @dataclass(frozen=True)

@@ -68,10 +68,46 @@ def _num(owner, pname, v, lo=None, hi=None, lo_open=False):
         raise ParameterError(f"{owner}: {pname} must be a number, got {v!r}") from None
     except OverflowError:  # (an int beyond 1.8e308; its repr may be hundreds of digits)
         raise ParameterError(f"{owner}: {pname} is beyond the float range (|{pname}| > 1.8e308)") from None
-    if not math.isfinite(f) or (lo is not None and (f < lo or (lo_open and f == lo))) or (hi is not None and f > hi):
-        rng = f"{'(' if lo_open else '['}{lo}, {hi}]"
+    rng = f"{'(' if lo_open else '['}{lo}, {hi}]"
+    if not math.isfinite(f):
+        raise ParameterError(f"{owner}: {pname} = {v!r} must be a finite number"
+                             + (f" in {rng}" if lo is not None or hi is not None else ""))
+    if (lo is not None and (f < lo or (lo_open and f == lo))) or (hi is not None and f > hi):
         raise ParameterError(f"{owner}: {pname} = {v!r} is outside {rng}")
     return f
+
+
+#: the farthest a carrier phase (PWM's t0, the t_c0 of the three-phase blocks) may lie
+#: from t = 0, in periods: beyond it the period is lost in the phase's rounding
+#: (ulp(t0) > 2e-7 of a period), and a t0 of 1e300 s left a block that never ran
+PHASE_PERIODS_MAX = 1e9
+
+
+def _phase(owner, pname, v, f):
+    """A carrier phase or start instant ``v`` [s] of a block at frequency ``f`` [Hz], checked.
+
+    A finite number (see :func:`_num`) at most :data:`PHASE_PERIODS_MAX` periods
+    from t = 0; ``f`` must have been checked (finite, > 0).
+    """
+    t = _num(owner, pname, v)
+    if abs(t) * float(f) > PHASE_PERIODS_MAX:
+        raise ParameterError(f"{owner}: {pname} = {v!r} s is more than {PHASE_PERIODS_MAX:.0e} periods of {f!r} Hz "
+                             "from t = 0: the period would be lost in its rounding (give the phase within a period)")
+    return t
+
+
+def _last_start(t0, f):
+    """Period starts ``t0 + k/f``: for ``t0 < 0`` the last at or before t = 0, else ``t0``.
+
+    A negative start is a phase shift: the periods before the last one would only
+    queue edges that are over before the run starts.
+    """
+    if t0 < 0.0:
+        T = 1.0 / f
+        t0 = t0 + math.floor(-t0 / T) * T
+        if t0 > 0.0:  # (rounding)
+            t0 -= T
+    return t0
 
 
 def _choice(owner, pname, v, options):
@@ -114,7 +150,7 @@ class PWM(ControlBlock):
     def __post_init__(self):
         _num("PWM", "f_sw", self.f_sw, 0.0, None, lo_open=True)
         _num("PWM", "duty", self.duty, 0.0, 1.0)
-        _num("PWM", "t0", self.t0)
+        _phase("PWM", "t0", self.t0, self.f_sw)
         dt = _num("PWM", "dead_time", self.dead_time, 0.0)
         if dt > 0 and (self.duty * 1.0 / self.f_sw + dt >= 1.0 / self.f_sw or dt >= self.duty / self.f_sw):
             if 0.0 < self.duty < 1.0:
@@ -135,14 +171,7 @@ class PWM(ControlBlock):
     def compile(self, netlist):
         g = _gate(netlist, "PWM", self.gate)
         gc = _gate(netlist, "PWM", self.gate_comp) if self.gate_comp else -1
-        t0 = self.t0
-        if t0 < 0.0:
-            # a phase shift: the last period start at or before t = 0 (the periods
-            # before it would only queue edges that are over before the run starts)
-            T = 1.0 / self.f_sw
-            t0 = t0 + math.floor(-t0 / T) * T
-            if t0 > 0.0:  # (rounding)
-                t0 -= T
+        t0 = _last_start(self.t0, self.f_sw)  # (t0 < 0: a phase shift)
         par = np.array([self.f_sw, self.duty, t0, g, gc, self.dead_time], float)
         return BLK_PWM, par, 1, t0
 
@@ -242,7 +271,7 @@ class SPWM3(ControlBlock):
         _choice("SPWM3", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         _num("SPWM3", "f_e", self.f_e, 0.0)
         _num("SPWM3", "theta0", self.theta0)
-        _num("SPWM3", "t_c0", self.t_c0)
+        _phase("SPWM3", "t_c0", self.t_c0, self.f_c)
         _num("SPWM3", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
         _choice("SPWM3", "sampling", self.sampling, _SAMPLING)
 

@@ -39,6 +39,51 @@ def test_an_option_of_the_wrong_type_is_a_parameter_error(make, owner, pname, ba
         make(**{pname: bad})
 
 
+_NUMBER = "must be a number"
+_FINITE = "must be a finite number"
+
+
+@pytest.mark.parametrize("pname, bad, msg", [
+    # dead time 1e-3 s reversed the current, 1.0 s gave none, nan overflowed the edge queue
+    ("dead_time", float("nan"), _FINITE), ("dead_time", -1e-6, "is outside"), ("dead_time", 1e-3, "is outside"),
+    ("dead_time", 1.0, r"is outside \[0.0, 2.5e-05\]"), ("dead_time", "x", _NUMBER),
+    ("alpha_c", float("nan"), _FINITE), ("alpha_c", -1e4, "is outside"), ("alpha_c", float("inf"), _FINITE),
+    ("alpha_c", "x", _NUMBER),
+    ("ki_p", float("nan"), _FINITE), ("ki_p", float("inf"), _FINITE), ("ki_p", "x", _NUMBER),
+    ("interleave", "no", "must be True or False"), ("interleave", 2, "must be True or False"),
+    ("interleave", None, "must be True or False"),
+])
+def test_dual_refuses_what_foc_refuses(pname, bad, msg):
+    with pytest.raises(ParameterError, match=rf"DualInverterControl: {pname}.*{msg}"):
+        _dual(**{pname: bad})
+
+
+def test_dual_accepts_the_valid_values_of_those_parameters():
+    ctl = _dual(dead_time=2.5e-5, alpha_c=0.0, ki_p=-1.0, interleave=np.bool_(True), i_fc_probe="I(Dfc)",
+                u_fc_probe="V(pf)", u_bat_probe="v(pb, nb)")
+    assert ctl.interleave
+    _dual(ki_p=0.0, interleave=False, u_fc_probe=None, i_fc_probe="")
+
+
+@pytest.mark.parametrize("make, owner", BLOCKS)
+@pytest.mark.parametrize("bad, msg", [
+    # nan: "cannot convert float NaN to integer", inf: OverflowError, "x": TypeError (at compile)
+    (float("nan"), _FINITE), (float("inf"), _FINITE), ("x", _NUMBER), (None, _NUMBER), (True, _NUMBER),
+    (1e300, r"more than 1e\+09 periods"),
+])
+def test_carrier_phase_t_c0_is_checked(make, owner, bad, msg):
+    with pytest.raises(ParameterError, match=rf"{owner}: t_c0.*{msg}"):
+        make(t_c0=bad)
+
+
+@pytest.mark.parametrize("make, owner", BLOCKS)
+@pytest.mark.parametrize("bad", [True, False, np.True_, 2, 0.5, "1", [1], None])
+def test_delay_is_0_or_1_not_a_bool(make, owner, bad):
+    with pytest.raises(ParameterError, match=rf"{owner}: delay must be 0 or 1, got "):
+        make(delay=bad)
+    assert make(delay=1.0).delay == 1 and make(delay=0).delay == 0
+
+
 # --------------------------------------------------------------------------- boost
 
 

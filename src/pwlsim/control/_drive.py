@@ -106,13 +106,13 @@ class FOC(ControlBlock):
     u_dc : float
         Nominal DC-link voltage [V] (used when ``u_dc_probe`` is empty).
     u_dc_probe : str, optional
-        Measured DC-link voltage, e.g. ``"V(p,0)"``.
+        Measured DC-link voltage, a voltage probe, e.g. ``"V(p,0)"``.
     sampling : {"regular_symmetric", "regular_asymmetric"}
         Sampling at the carrier minimum only, or at minimum and maximum.
     delay : int
-        Computation delay in samples, 0 or 1.
+        Computation delay in samples, 0 or 1 (not a bool).
     alpha_c : float
-        Current-control bandwidth [rad/s]; default 2π·f_c/20.
+        Current-control bandwidth [rad/s], >= 0; 0: the default 2π·f_c/20.
     m_max : float
         Voltage limit as a modulation index (1: SPWM linear range; up to 2/sqrt(3)
         with ``zero_sequence="minmax"``).
@@ -121,9 +121,10 @@ class FOC(ControlBlock):
     k_fw : float
         Field-weakening integrator gain [A/(V s)] (0: i_d stays at i_d_ref).
     t_c0 : float
-        An instant of carrier minimum [s].
+        An instant of carrier minimum [s] (the carrier's phase), at most 1e9 periods
+        from t = 0.
     dead_time : float
-        [s].
+        [s], in [0, 0.25 / f_c].
     """
 
     inverter: str
@@ -158,9 +159,9 @@ class FOC(ControlBlock):
         _num("FOC", "alpha_c", self.alpha_c, 0.0)
         _num("FOC", "k_fw", self.k_fw, 0.0)
         _num("FOC", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
+        _phase("FOC", "t_c0", self.t_c0, self.f_c)
         _choice("FOC", "sampling", self.sampling, _SAMPLING)
-        if self.delay not in (0, 1):
-            raise ParameterError(f"FOC: delay must be 0 or 1, got {self.delay!r}")
+        _delay("FOC", self.delay)
 
     def _phase_probes(self):
         return [f"I({self.machine.name}.L{ph})" for ph in "abc"]
@@ -252,8 +253,7 @@ class BoostCurrentControl(ControlBlock):
         _num("BoostCurrentControl", "alpha_c", self.alpha_c, 0.0)
         _phase("BoostCurrentControl", "t0", self.t0, self.f_sw)
         _probe_kind("BoostCurrentControl", "v_in_probe", self.v_in_probe, "V")
-        if self.v_out_probe:
-            _probe_kind("BoostCurrentControl", "v_out_probe", self.v_out_probe, "V")
+        _opt_probe("BoostCurrentControl", "v_out_probe", self.v_out_probe, "V")
 
     def required_probes(self, net):
         k = net.prim_by_name(self.inductor) if isinstance(self.inductor, str) else -1
@@ -301,15 +301,30 @@ class DualInverterControl(ControlBlock):
     f_c : float
         Carrier frequency of both inverters [Hz].
     u_fc_probe, u_bat_probe : str
-        DC-link voltages of the two inverters (e.g. ``"V(pf,0)"``, ``"V(pb,nb)"``).
+        DC-link voltages of the two inverters, voltage probes (e.g. ``"V(pf,0)"``,
+        ``"V(pb,nb)"``).
     i_fc_probe : str
-        FC current probe (for the measured FC power).
+        FC current probe, a current probe (for the measured FC power), e.g. ``"I(Dfc)"``.
     u_fc, u_bat : float
         Nominal DC voltages [V] (used before the first sample and when a probe is empty).
     interleave : bool
-        Battery inverter's carrier shifted by half a period (True) or in phase.
+        Battery inverter's carrier shifted by half a period (True) or in phase (False).
+    sampling : {"regular_symmetric", "regular_asymmetric"}
+        As :class:`FOC`'s.
+    delay : int
+        Computation delay in samples, 0 or 1 (not a bool).
+    alpha_c : float
+        Current-control bandwidth [rad/s], >= 0; 0: the default 2π·f_c/20.
+    m_max : float
+        Voltage limit of each inverter as a modulation index, in (0, 1.2].
     ki_p : float
-        Integral gain of the FC-power trim [V/(W s)]; default from the nominal voltages.
+        Integral gain of the FC-power trim [V/(W s)], finite; negative (the default, -1):
+        1 / (0.02 · 1.5 · 300 A), a ~20 ms loop at ~300 A. Used only with ``i_fc_probe``.
+    t_c0 : float
+        An instant of carrier minimum [s] of the FC inverter, at most 1e9 periods from
+        t = 0.
+    dead_time : float
+        [s], in [0, 0.25 / f_c].
     k_fw : float
         Field-weakening integrator gain [A/(V s)], 0 off: negative d-current while the
         voltage demand exceeds ``fw_margin`` of the combined limit, or while no split with
@@ -366,9 +381,14 @@ class DualInverterControl(ControlBlock):
         _num("DualInverterControl", "m_max", self.m_max, 0.0, 1.2, lo_open=True)
         _num("DualInverterControl", "k_fw", self.k_fw, 0.0)
         _num("DualInverterControl", "fw_margin", self.fw_margin, 0.0, 1.0, lo_open=True)
+        _num("DualInverterControl", "alpha_c", self.alpha_c, 0.0)
+        _num("DualInverterControl", "ki_p", self.ki_p)
+        _num("DualInverterControl", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
+        _phase("DualInverterControl", "t_c0", self.t_c0, self.f_c)
+        if not isinstance(self.interleave, (bool, np.bool_)):
+            raise ParameterError(f"DualInverterControl: interleave must be True or False, got {self.interleave!r}")
         _choice("DualInverterControl", "sampling", self.sampling, _SAMPLING)
-        if self.delay not in (0, 1):
-            raise ParameterError("DualInverterControl: delay must be 0 or 1")
+        _delay("DualInverterControl", self.delay)
         if not getattr(self.machine, "open_winding", False):
             raise ParameterError("DualInverterControl: machine must be an open-winding PMSM (six terminals)")
 
@@ -422,6 +442,20 @@ def _pmsm(owner, machine):
 
 _KIND_NAMES = {"R": "resistor", "L": "inductor", "C": "capacitor", "V": "voltage source", "I": "current source",
                "SW": "switch", "T": "transistor", "D": "diode"}
+
+
+def _delay(owner, delay):
+    """A computation delay must be 0 or 1 samples (an int or a float; a bool is no number)."""
+    if (isinstance(delay, (bool, np.bool_)) or not isinstance(delay, (int, float, np.integer, np.floating))
+            or delay not in (0, 1)):
+        raise ParameterError(f"{owner}: delay must be 0 or 1, got {delay!r}")
+
+
+def _opt_probe(owner, pname, probe, kind):
+    """An optional probe parameter: empty (``""`` or None: none) or a probe of ``kind``."""
+    if probe is None or (isinstance(probe, str) and probe == ""):
+        return
+    _probe_kind(owner, pname, probe, kind)
 
 
 def _probe_kind(owner, pname, probe, kind):

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from pwlsim import ParameterError, simulate
-from pwlsim.circuit import Circuit, HalfBridge, Inductor, VoltageSource
+from pwlsim.circuit import Capacitor, Circuit, HalfBridge, Inductor, Resistor, ThreePhaseInverter, VoltageSource
 from pwlsim.control import FOC, BoostCurrentControl, DualInverterControl
+from pwlsim.kernel._drive import U_DC_MIN_REL, dual_sample, foc_sample
 from pwlsim.machines import PMSM, PMSMParams
 
 MOTOR = PMSMParams()
@@ -52,6 +53,9 @@ _FINITE = "must be a finite number"
     ("ki_p", float("nan"), _FINITE), ("ki_p", float("inf"), _FINITE), ("ki_p", "x", _NUMBER),
     ("interleave", "no", "must be True or False"), ("interleave", 2, "must be True or False"),
     ("interleave", None, "must be True or False"),
+    ("i_fc_probe", "V(pf)", r"must be a current, I\(element\), got 'V\(pf\)'"),
+    ("u_fc_probe", "I(M.La)", "must be a voltage"), ("u_fc_probe", 5, "must be a voltage"),
+    ("u_bat_probe", "I(M.La)", "must be a voltage"),
 ])
 def test_dual_refuses_what_foc_refuses(pname, bad, msg):
     with pytest.raises(ParameterError, match=rf"DualInverterControl: {pname}.*{msg}"):
@@ -82,6 +86,93 @@ def test_delay_is_0_or_1_not_a_bool(make, owner, bad):
     with pytest.raises(ParameterError, match=rf"{owner}: delay must be 0 or 1, got "):
         make(delay=bad)
     assert make(delay=1.0).delay == 1 and make(delay=0).delay == 0
+
+
+@pytest.mark.parametrize("bad", ["I(M.La)", 5, "M.La", ["V(p)"]])
+def test_foc_dc_voltage_probe_must_be_a_voltage(bad):
+    # "I(M.La)" ran (dividing by a zero current: ZeroDivisionError), 5 raised AttributeError
+    with pytest.raises(ParameterError, match=r"FOC: u_dc_probe must be a voltage, V\(node\) or V\(a,b\), got "):
+        _foc(u_dc_probe=bad)
+    assert _foc(u_dc_probe="V(p,0)").u_dc_probe == "V(p,0)"
+
+
+# --------------------------------------------------------------------------- empty DC link
+
+
+def _foc_circuit(u_src=400.0):
+    """The DC link behind 1 ohm: uncharged (0 V) at t = 0 (a 1 ms time constant)."""
+    return (Circuit("foc_dc0").add(VoltageSource("Vdc", "s", "0", value=u_src)).add(Resistor("Rs", "s", "p", R=1.0))
+            .add(Capacitor("Cdc", "p", "0", C=1e-3)).add(ThreePhaseInverter("inv", "p", "0", "a", "b", "c")).add(M3))
+
+
+def _dual_circuit():
+    """The FC-side link behind 1 ohm, uncharged at t = 0; the battery side a source."""
+    return (Circuit("dual_dc0").add(VoltageSource("Vfc", "s", "0", value=300.0)).add(Resistor("Rf", "s", "pf", R=1.0))
+            .add(Capacitor("Cfc", "pf", "0", C=1e-3)).add(ThreePhaseInverter("fc", "pf", "0", "a1", "b1", "c1"))
+            .add(VoltageSource("Vb", "pb", "nb", value=400.0))
+            .add(ThreePhaseInverter("bat", "pb", "nb", "a2", "b2", "c2")).add(M6))
+
+
+def _one_sample(ctl, circuit, sample, n_state, dc_rows):
+    """One sampling instant of the block at t = 0 with the measured DC voltages ``dc_rows``."""
+    net = circuit.compile()
+    probes = ctl.required_probes(net)
+    bus = []
+    _, par, _, _ = ctl.compile(net, bus=bus, probes=probes)
+    y = np.zeros(len(probes))
+    for name, u in dc_rows.items():
+        y[probes.index(name)] = u
+    st, eq, b = np.zeros(n_state), np.zeros((257, 3)), np.zeros(max(len(bus), 1))
+    nxt = sample(par, st, 0.0, y, b, eq)
+    return nxt, st, b, bus
+
+
+@pytest.mark.parametrize("u", [0.0, -400.0, 1e-300, -0.0])
+def test_foc_sample_on_an_empty_or_reversed_link_saturates(u):
+    # the references were divided by the measured voltage: ZeroDivisionError at 0 V
+    ctl = _foc(u_dc_probe="V(p)")
+    nxt, st, b, bus = _one_sample(ctl, _foc_circuit(), foc_sample, 9, {"V(p)": u})
+    assert nxt == pytest.approx(0.5 / 10e3)
+    r = st[3:6]  # the phase references [-] (of u_dc / 2), balanced: amplitude sqrt(2/3 sum r^2)
+    assert np.all(np.isfinite(r))
+    assert np.sqrt(2 / 3 * np.sum(r**2)) == pytest.approx(ctl.m_max, rel=1e-9)  # at the limit
+    v = np.hypot(b[bus.index("inv.v_d")], b[bus.index("inv.v_q")])
+    assert v <= ctl.m_max * 0.5 * U_DC_MIN_REL * ctl.u_dc * (1 + 1e-12)  # (no voltage from an empty link)
+    assert st[1] == 0.0 and st[2] == 0.0  # saturated: the integrators hold
+
+
+@pytest.mark.parametrize("u_fc, u_bat", [(0.0, 400.0), (-300.0, 400.0), (300.0, 0.0), (0.0, 0.0)])
+def test_dual_sample_on_an_empty_link_saturates_that_inverter(u_fc, u_bat):
+    ctl = _dual(u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)")
+    nxt, st, b, bus = _one_sample(ctl, _dual_circuit(), dual_sample, 12, {"V(pf)": u_fc, "V(pb,nb)": u_bat})
+    assert nxt == pytest.approx(0.5 / 10e3)
+    assert np.all(np.isfinite(st)) and np.all(np.isfinite(b))
+    for refs in (st[3:6], st[8:11]):  # each inverter's phase references, within its limit
+        assert np.sqrt(2 / 3 * np.sum(refs**2)) <= ctl.m_max * (1 + 1e-6)
+    # (the bus's m_bat is the battery inverter's demand before its limit: finite)
+    assert b[bus.index("dual.m_fc")] <= ctl.m_max * (1 + 1e-6)
+
+
+def test_foc_runs_from_an_uncharged_dc_link():
+    """The review's foc_dc0.toml: V(p) = 0 at t = 0 raised ZeroDivisionError from the
+    kernel. The link charges through 1 ohm (the back-EMF, 100 V peak at 1500 rpm, above
+    it at first, rectified); the FOC takes over as it charges and drives i_q to 50 A."""
+    r = simulate(_foc_circuit(), t_end=4e-3, dt=5e-6, controls=[_foc(u_dc_probe="V(p)")],
+                 probes=["I(M.La)", "V(p)"])
+    for k in ("I(M.La)", "V(p)", "bus:inv.i_q", "bus:inv.v_q"):
+        assert np.all(np.isfinite(r[k])), k
+    assert r["V(p)"][0] == 0.0 and r["V(p)"][-1] > 350.0
+    assert r["bus:inv.i_q"][-1] == pytest.approx(50.0, abs=2.0)
+
+
+def test_dual_runs_from_an_uncharged_fc_link():
+    r = simulate(_dual_circuit(), t_end=2e-3, dt=5e-6,
+                 controls=[_dual(u_fc_probe="V(pf)", u_bat_probe="V(pb,nb)", i_fc_probe="I(Rf)")],
+                 probes=["I(M.La)", "V(pf)"])
+    for k in ("I(M.La)", "V(pf)", "bus:dual.i_q", "bus:dual.m_fc", "bus:dual.P_fc"):
+        assert np.all(np.isfinite(r[k])), k
+    assert r["V(pf)"][0] == 0.0 and r["V(pf)"][-1] > 100.0
+    assert r["bus:dual.i_q"][-1] == pytest.approx(100.0, abs=5.0)  # the battery inverter drives the current
 
 
 # --------------------------------------------------------------------------- boost

@@ -125,6 +125,15 @@ class FOC(ControlBlock):
         from t = 0.
     dead_time : float
         [s], in [0, 0.25 / f_c].
+
+    Notes
+    -----
+    The references are normalised by the measured DC-link voltage (``u_dc_probe``), and
+    the voltage limit is ``m_max u_dc / 2``. A link measured at or below 1e-6 u_dc
+    (uncharged, or reversed) counts as 1e-6 u_dc (``kernel._drive.U_DC_MIN_REL``): the
+    limit is then about zero and the references saturate at ``m_max`` (an inverter makes
+    no voltage from an empty link, and the current integrators stop), instead of a
+    division by zero; the controller takes over as the link charges.
     """
 
     inverter: str
@@ -162,6 +171,7 @@ class FOC(ControlBlock):
         _phase("FOC", "t_c0", self.t_c0, self.f_c)
         _choice("FOC", "sampling", self.sampling, _SAMPLING)
         _delay("FOC", self.delay)
+        _opt_probe("FOC", "u_dc_probe", self.u_dc_probe, "V")
 
     def _phase_probes(self):
         return [f"I({self.machine.name}.L{ph})" for ph in "abc"]
@@ -343,6 +353,11 @@ class DualInverterControl(ControlBlock):
     (:mod:`pwlsim.studies._drivetrain`): the FC vector in phase with the current, turned
     off it only as far as the battery inverter's limit needs, and the FC power clipped
     to what the lens of linear splits allows.
+
+    A DC link measured at or below 1e-6 of its nominal voltage (an uncharged FC-side
+    capacitor, say) counts as 1e-6 of it, as in :class:`FOC`: that inverter's voltage
+    limit is about zero and its references saturate, so the other inverter supplies
+    what it can, instead of a division by zero.
     """
 
     inv_fc: str
@@ -389,6 +404,9 @@ class DualInverterControl(ControlBlock):
             raise ParameterError(f"DualInverterControl: interleave must be True or False, got {self.interleave!r}")
         _choice("DualInverterControl", "sampling", self.sampling, _SAMPLING)
         _delay("DualInverterControl", self.delay)
+        _opt_probe("DualInverterControl", "u_fc_probe", self.u_fc_probe, "V")
+        _opt_probe("DualInverterControl", "u_bat_probe", self.u_bat_probe, "V")
+        _opt_probe("DualInverterControl", "i_fc_probe", self.i_fc_probe, "I")
         if not getattr(self.machine, "open_winding", False):
             raise ParameterError("DualInverterControl: machine must be an open-winding PMSM (six terminals)")
 

@@ -23,6 +23,12 @@ from ._blocks import push_edge
 
 TWO_PI_3 = 2.0 * np.pi / 3.0
 
+#: the least DC-link voltage the modulation divides by, as a fraction of the block's
+#: nominal voltage: an uncharged (0 V) or reversed link gives references saturated at
+#: the voltage limit (an inverter makes no voltage from an empty link), not a division
+#: by zero; a link above it (every working one) is used as measured, bit for bit
+U_DC_MIN_REL = 1e-6
+
 
 #: cos and sin of 2 pi / 3 (the phase shifts of park / inv_park3 as rotations: one
 #: cos/sin pair per transform)
@@ -226,6 +232,8 @@ def chord_point(v_i, v_j, r_a, r_b, c):
 
 @njit(cache=True, _nrt=False)
 def foc_sample(par, st, t, y, bus, eq):
+    """FOC of a star PMSM (layout above); a measured DC voltage below ``U_DC_MIN_REL`` of
+    the nominal counts as that (an empty link saturates the references)."""
     fc, tc0, mode, dead = par[0], par[1], int(par[2]), par[3]
     half = 0.5 / fc
     k = st[0]
@@ -263,7 +271,7 @@ def foc_sample(par, st, t, y, bus, eq):
         Ts = half if mode == 2 else 2.0 * half
         omega, theta = _rotor(par, bus, 15, 36, ta)
         i_d, i_q = park(theta, y[int(par[10])], y[int(par[11])], y[int(par[12])])
-        u_dc = _meas(y, par[13], par[14])
+        u_dc = max(_meas(y, par[13], par[14]), U_DC_MIN_REL * par[14])
         v_lim = par[28] * 0.5 * u_dc
         v_d, v_q, idr, e_d, e_q = _foc_voltage(par, st, bus, i_d, i_q, u_dc, Ts, omega, 17, 39)
         v_d_s, v_q_s, sat, mag = _limit(v_d, v_q, v_lim)
@@ -376,7 +384,9 @@ def dual_sample(par, st, t, y, bus, eq):
     carry the requested power with this current (light load) it delivers what the
     lens of linear splits allows and the battery inverter takes the shortfall. When
     no split keeps both linear, the total voltage is limited and the current
-    controllers stop integrating (no windup).
+    controllers stop integrating (no windup). A measured DC voltage below
+    ``U_DC_MIN_REL`` of its nominal counts as that (an empty link: saturation, no
+    division by zero).
     """
     fc, tc0, inter, mode, dead = par[0], par[1], int(par[2]), int(par[3]), par[4]
     half = 0.5 / fc
@@ -389,8 +399,8 @@ def dual_sample(par, st, t, y, bus, eq):
         Ts = half if mode == 2 else 2.0 * half
         omega, theta = _rotor(par, bus, 24, 50, ta)
         i_d, i_q = park(theta, y[int(par[17])], y[int(par[18])], y[int(par[19])])
-        u_fc = _meas(y, par[20], par[22])
-        u_bat = _meas(y, par[21], par[23])
+        u_fc = max(_meas(y, par[20], par[22]), U_DC_MIN_REL * par[22])
+        u_bat = max(_meas(y, par[21], par[23]), U_DC_MIN_REL * par[23])
         m_max = par[37]
         v_d, v_q, idr, e_d, e_q = _foc_voltage(par, st, bus, i_d, i_q, u_fc, Ts, omega, 26, 53)
         v_lim_tot = m_max * 0.5 * (u_fc + u_bat)

@@ -10,7 +10,7 @@ import pytest
 
 from pwlsim import ParameterError, simulate
 from pwlsim.circuit import Capacitor, Circuit, HalfBridge, Inductor, Resistor, ThreePhaseInverter, VoltageSource
-from pwlsim.control import FOC, BoostCurrentControl, DualInverterControl
+from pwlsim.control import FOC, BoostCurrentControl, DualInverterControl, SignalProfile, SpeedProfile
 from pwlsim.kernel._drive import U_DC_MIN_REL, dual_sample, foc_sample
 from pwlsim.machines import PMSM, PMSMParams
 
@@ -217,3 +217,30 @@ def test_boost_negative_t0_is_a_phase_shift_as_for_pwm():
     # a positive t0 is the first carrier minimum, as before: the gate is off until then
     c = simulate(_boost_circuit(), controls=[_boost(t0=0.5e-3)], **kw)
     assert c.events[0, 0] == pytest.approx(0.5e-3, abs=1e-12)
+
+
+# --------------------------------------------------------------------------- profiles
+
+M_SPEED = PMSM("Ms", ("a", "b", "c"), MOTOR, 1500.0, speed_signal="w")
+PROFILES = [pytest.param(lambda t, v: SpeedProfile(M_SPEED, t, v), "SpeedProfile", "n_rpm", id="SpeedProfile"),
+            pytest.param(lambda t, v: SignalProfile("s", t, v), "SignalProfile", "values", id="SignalProfile")]
+
+
+@pytest.mark.parametrize("make, owner, vname", PROFILES)
+@pytest.mark.parametrize("which", ["t", "values"])
+@pytest.mark.parametrize("bad", ["abc", [0.0, "1"], [0.0, True], [0.0, {1: 2}], [0.0, 10**400], None, 5.0])
+def test_profile_points_that_are_not_numbers_are_a_parameter_error(make, owner, vname, which, bad):
+    # t = "abc" raised a raw ValueError from numpy (a dict item TypeError, 10**400 OverflowError)
+    good = [0.0, 1.0]
+    pname = "t" if which == "t" else vname
+    with pytest.raises(ParameterError, match=rf"{owner}: {pname} must be a sequence of numbers, got "):
+        make(bad, good) if which == "t" else make(good, bad)
+
+
+@pytest.mark.parametrize("make, owner, vname", PROFILES)
+def test_profile_points_as_lists_tuples_and_arrays_are_taken(make, owner, vname):
+    a = make([0, 1.5], (10.0, np.float32(20.0)))
+    b = make(np.array([0.0, 1.5]), np.array([10, 20]))
+    assert a == b and a.t == (0.0, 1.5)
+    with pytest.raises(ParameterError, match=f"{owner}: t and {vname} must be equal-length finite sequences"):
+        make([0.0, 1.0], [1.0, np.nan])

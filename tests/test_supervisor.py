@@ -160,3 +160,17 @@ def test_per_sample_dt_and_input_validation():
         p.initial_state(0.0, p_fc=0.0)  # below P_min
     with pytest.raises(ParameterError, match="p_fc"):
         run_supervisor(p, demand, 1.0, state=np.array([0.0, 1e6]))
+
+
+def test_supervisor_block_checks_its_params_and_signals_at_construction():
+    # params=None gave AttributeError ('NoneType' object has no attribute 'to_array') at compile
+    from pwlsim.control import SupervisorBlock
+
+    for bad in (None, {"P_rated": 70e3}, _params().to_array()):
+        with pytest.raises(ParameterError, match="SupervisorBlock: params must be a SupervisorParams, got "):
+            SupervisorBlock(bad, "inv.P_e", "sup.P_fc_ref", 1e3)
+    for kw in ({"demand_signal": 5}, {"out_signal": ""}, {"out_signal": None}):
+        args = {"params": _params(), "demand_signal": "inv.P_e", "out_signal": "sup.P_fc_ref", "f_s": 1e3, **kw}
+        with pytest.raises(ParameterError, match=f"SupervisorBlock: {next(iter(kw))} must be a bus signal name"):
+            SupervisorBlock(**args)
+    assert SupervisorBlock(_params(), "inv.P_e", "sup.P_fc_ref", 1e3).bus_reads() == ("inv.P_e",)

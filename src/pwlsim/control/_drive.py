@@ -449,6 +449,29 @@ class DualInverterControl(ControlBlock):
         return BLK_DUAL, np.array(par, float), 12, tc0
 
 
+def _num_seq(owner, pname, v):
+    """``v`` as a 1-D float array, or a :class:`ParameterError` naming ``owner`` and ``pname``.
+
+    A sequence of numbers (not a string; no strings or bools among its items, which
+    ``float()`` would take; no int beyond the float range); finiteness and shape are
+    the caller's to check.
+    """
+    if isinstance(v, np.ndarray) and v.dtype.kind in "iuf":
+        return v.astype(float)
+    bad = isinstance(v, (str, bytes)) or not hasattr(v, "__iter__")
+    if not bad:
+        items = list(v)
+        bad = any(isinstance(x, (bool, np.bool_, str, bytes)) for x in items)
+    if not bad:
+        try:
+            return np.asarray(items, float)
+        except (TypeError, ValueError, OverflowError):
+            pass
+    text = repr(v)
+    raise ParameterError(f"{owner}: {pname} must be a sequence of numbers, got "
+                         + (text if len(text) <= 80 else text[:77] + "..."))
+
+
 def _pmsm(owner, machine):
     """The ``machine`` of a block must be a PMSM component (the object, not its name)."""
     from ..machines import PMSM
@@ -545,7 +568,9 @@ class SupervisorBlock(ControlBlock):
     Parameters
     ----------
     params : SupervisorParams
+        The supervisor's parameters (P_rated, P_min, tau_f, dP_max).
     demand_signal, out_signal : str
+        Bus signals read (the demand [W]) and written (the FC power reference [W]).
     f_s : float
         Sampling rate [Hz].
     p_fc0 : float
@@ -559,6 +584,14 @@ class SupervisorBlock(ControlBlock):
     p_fc0: float = 0.0
 
     def __post_init__(self):
+        from ._supervisor import SupervisorParams
+
+        if not isinstance(self.params, SupervisorParams):
+            raise ParameterError(f"SupervisorBlock: params must be a SupervisorParams, got {self.params!r}")
+        for pname in ("demand_signal", "out_signal"):
+            sig = getattr(self, pname)
+            if not isinstance(sig, str) or not sig:
+                raise ParameterError(f"SupervisorBlock: {pname} must be a bus signal name, got {sig!r}")
         _num("SupervisorBlock", "f_s", self.f_s, 0.0, None, lo_open=True)
         _num("SupervisorBlock", "p_fc0", self.p_fc0, 0.0)
 
@@ -618,8 +651,8 @@ class SpeedProfile(_SpeedBlock):
 
     def __post_init__(self):
         self._check_machine("SpeedProfile")
-        t = np.asarray(self.t, float)
-        n = np.asarray(self.n_rpm, float)
+        t = _num_seq("SpeedProfile", "t", self.t)
+        n = _num_seq("SpeedProfile", "n_rpm", self.n_rpm)
         if t.ndim != 1 or t.shape != n.shape or len(t) < 1 or not np.all(np.isfinite(t)) or not np.all(np.isfinite(n)):
             raise ParameterError("SpeedProfile: t and n_rpm must be equal-length finite sequences")
         if np.any(np.diff(t) <= 0):
@@ -702,8 +735,8 @@ class SignalProfile(ControlBlock):
 
     def __post_init__(self):
         _num("SignalProfile", "f_s", self.f_s, 0.0, None, lo_open=True)
-        t = np.asarray(self.t, float)
-        v = np.asarray(self.values, float)
+        t = _num_seq("SignalProfile", "t", self.t)
+        v = _num_seq("SignalProfile", "values", self.values)
         if t.ndim != 1 or t.shape != v.shape or len(t) < 1 or not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
             raise ParameterError("SignalProfile: t and values must be equal-length finite sequences")
         if np.any(np.diff(t) <= 0):

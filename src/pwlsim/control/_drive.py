@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import CircuitError, ParameterError
 from ..kernel._blocks import BLK_BOOST, BLK_DUAL, BLK_FC, BLK_FOC, BLK_PROFILE, BLK_SPEED, BLK_SUPERVISOR
-from ._pwm import _ZERO_SEQ, ControlBlock, _gate, _inverter_gates, _num
+from ._pwm import _ZERO_SEQ, ControlBlock, _choice, _gate, _inverter_gates, _last_start, _num, _phase
 
 __all__ = ["FOC", "BoostCurrentControl", "DualInverterControl", "FuelCellThevenin", "SupervisorBlock", "SpeedProfile",
            "MechanicalLoad", "SignalProfile"]
@@ -106,13 +106,13 @@ class FOC(ControlBlock):
     u_dc : float
         Nominal DC-link voltage [V] (used when ``u_dc_probe`` is empty).
     u_dc_probe : str, optional
-        Measured DC-link voltage, e.g. ``"V(p,0)"``.
+        Measured DC-link voltage, a voltage probe, e.g. ``"V(p,0)"``.
     sampling : {"regular_symmetric", "regular_asymmetric"}
         Sampling at the carrier minimum only, or at minimum and maximum.
     delay : int
-        Computation delay in samples, 0 or 1.
+        Computation delay in samples, 0 or 1 (not a bool).
     alpha_c : float
-        Current-control bandwidth [rad/s]; default 2π·f_c/20.
+        Current-control bandwidth [rad/s], >= 0; 0: the default 2π·f_c/20.
     m_max : float
         Voltage limit as a modulation index (1: SPWM linear range; up to 2/sqrt(3)
         with ``zero_sequence="minmax"``).
@@ -121,9 +121,19 @@ class FOC(ControlBlock):
     k_fw : float
         Field-weakening integrator gain [A/(V s)] (0: i_d stays at i_d_ref).
     t_c0 : float
-        An instant of carrier minimum [s].
+        An instant of carrier minimum [s] (the carrier's phase), at most 1e9 periods
+        from t = 0.
     dead_time : float
-        [s].
+        [s], in [0, 0.25 / f_c].
+
+    Notes
+    -----
+    The references are normalised by the measured DC-link voltage (``u_dc_probe``), and
+    the voltage limit is ``m_max u_dc / 2``. A link measured at or below 1e-6 u_dc
+    (uncharged, or reversed) counts as 1e-6 u_dc (``kernel._drive.U_DC_MIN_REL``): the
+    limit is then about zero and the references saturate at ``m_max`` (an inverter makes
+    no voltage from an empty link, and the current integrators stop), instead of a
+    division by zero; the controller takes over as the link charges.
     """
 
     inverter: str
@@ -147,8 +157,7 @@ class FOC(ControlBlock):
 
     def __post_init__(self):
         _pmsm("FOC", self.machine)
-        if self.zero_sequence not in _ZERO_SEQ:
-            raise ParameterError(f"FOC: zero_sequence must be one of {list(_ZERO_SEQ)}, got {self.zero_sequence!r}")
+        _choice("FOC", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         if not isinstance(self.pulse_inhibit, (bool, np.bool_)):
             raise ParameterError(f"FOC: pulse_inhibit must be True or False, got {self.pulse_inhibit!r}")
         _num("FOC", "f_c", self.f_c, 0.0, None, lo_open=True)
@@ -159,10 +168,10 @@ class FOC(ControlBlock):
         _num("FOC", "alpha_c", self.alpha_c, 0.0)
         _num("FOC", "k_fw", self.k_fw, 0.0)
         _num("FOC", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
-        if self.sampling not in _SAMPLING:
-            raise ParameterError(f"FOC: sampling must be one of {list(_SAMPLING)}, got {self.sampling!r}")
-        if self.delay not in (0, 1):
-            raise ParameterError(f"FOC: delay must be 0 or 1, got {self.delay!r}")
+        _phase("FOC", "t_c0", self.t_c0, self.f_c)
+        _choice("FOC", "sampling", self.sampling, _SAMPLING)
+        _delay("FOC", self.delay)
+        _opt_probe("FOC", "u_dc_probe", self.u_dc_probe, "V")
 
     def _phase_probes(self):
         return [f"I({self.machine.name}.L{ph})" for ph in "abc"]
@@ -218,9 +227,14 @@ class BoostCurrentControl(ControlBlock):
         Bus signal with the FC power reference [W]; the current reference is then
         P_ref / v_in.
     alpha_c : float
-        Bandwidth [rad/s]; default 2π f_sw / 20.
+        Bandwidth [rad/s], >= 0; 0: the default 2π f_sw / 20.
     d_max : float
         Duty-cycle limit.
+    t0 : float
+        A carrier minimum [s] (the centre of an on-interval), as :class:`PWM`'s ``t0``:
+        t0 >= 0 is the first, the controller's first sample (the gate is off before
+        it); t0 < 0 is a phase shift, the controller starting at the last carrier
+        minimum at or before t = 0. At most 1e9 periods from t = 0.
     """
 
     gate: str
@@ -246,9 +260,10 @@ class BoostCurrentControl(ControlBlock):
                                  f"p_ref_signal (a power reference on the bus), not both (i_ref = {self.i_ref!r}, "
                                  f"p_ref_signal = {self.p_ref_signal!r})")
         _num("BoostCurrentControl", "d_max", self.d_max, 0.0, 1.0, lo_open=True)
+        _num("BoostCurrentControl", "alpha_c", self.alpha_c, 0.0)
+        _phase("BoostCurrentControl", "t0", self.t0, self.f_sw)
         _probe_kind("BoostCurrentControl", "v_in_probe", self.v_in_probe, "V")
-        if self.v_out_probe:
-            _probe_kind("BoostCurrentControl", "v_out_probe", self.v_out_probe, "V")
+        _opt_probe("BoostCurrentControl", "v_out_probe", self.v_out_probe, "V")
 
     def required_probes(self, net):
         k = net.prim_by_name(self.inductor) if isinstance(self.inductor, str) else -1
@@ -272,10 +287,11 @@ class BoostCurrentControl(ControlBlock):
         kp = alpha * self.L
         ki = alpha**2 * self.L / 10
         p_bus = _bus(bus, self.p_ref_signal) if self.p_ref_signal else -1
-        par = [self.f_sw, self.t0, _gate(netlist, "BoostCurrentControl", self.gate), _row(probes, f"I({self.inductor})"),
+        t0 = _last_start(self.t0, self.f_sw)  # (t0 < 0: a phase shift)
+        par = [self.f_sw, t0, _gate(netlist, "BoostCurrentControl", self.gate), _row(probes, f"I({self.inductor})"),
                _row(probes, self.v_in_probe), _row(probes, self.v_out_probe) if self.v_out_probe else -1, self.v_out,
                kp, ki, self.i_ref, p_bus, _bus(bus, f"{self.gate}.duty"), _bus(bus, f"{self.gate}.i_ref"), self.d_max]
-        return BLK_BOOST, np.array(par, float), 3, self.t0
+        return BLK_BOOST, np.array(par, float), 3, t0
 
 
 @dataclass(frozen=True)
@@ -295,15 +311,30 @@ class DualInverterControl(ControlBlock):
     f_c : float
         Carrier frequency of both inverters [Hz].
     u_fc_probe, u_bat_probe : str
-        DC-link voltages of the two inverters (e.g. ``"V(pf,0)"``, ``"V(pb,nb)"``).
+        DC-link voltages of the two inverters, voltage probes (e.g. ``"V(pf,0)"``,
+        ``"V(pb,nb)"``).
     i_fc_probe : str
-        FC current probe (for the measured FC power).
+        FC current probe, a current probe (for the measured FC power), e.g. ``"I(Dfc)"``.
     u_fc, u_bat : float
         Nominal DC voltages [V] (used before the first sample and when a probe is empty).
     interleave : bool
-        Battery inverter's carrier shifted by half a period (True) or in phase.
+        Battery inverter's carrier shifted by half a period (True) or in phase (False).
+    sampling : {"regular_symmetric", "regular_asymmetric"}
+        As :class:`FOC`'s.
+    delay : int
+        Computation delay in samples, 0 or 1 (not a bool).
+    alpha_c : float
+        Current-control bandwidth [rad/s], >= 0; 0: the default 2π·f_c/20.
+    m_max : float
+        Voltage limit of each inverter as a modulation index, in (0, 1.2].
     ki_p : float
-        Integral gain of the FC-power trim [V/(W s)]; default from the nominal voltages.
+        Integral gain of the FC-power trim [V/(W s)], finite; negative (the default, -1):
+        1 / (0.02 · 1.5 · 300 A), a ~20 ms loop at ~300 A. Used only with ``i_fc_probe``.
+    t_c0 : float
+        An instant of carrier minimum [s] of the FC inverter, at most 1e9 periods from
+        t = 0.
+    dead_time : float
+        [s], in [0, 0.25 / f_c].
     k_fw : float
         Field-weakening integrator gain [A/(V s)], 0 off: negative d-current while the
         voltage demand exceeds ``fw_margin`` of the combined limit, or while no split with
@@ -322,6 +353,11 @@ class DualInverterControl(ControlBlock):
     (:mod:`pwlsim.studies._drivetrain`): the FC vector in phase with the current, turned
     off it only as far as the battery inverter's limit needs, and the FC power clipped
     to what the lens of linear splits allows.
+
+    A DC link measured at or below 1e-6 of its nominal voltage (an uncharged FC-side
+    capacitor, say) counts as 1e-6 of it, as in :class:`FOC`: that inverter's voltage
+    limit is about zero and its references saturate, so the other inverter supplies
+    what it can, instead of a division by zero.
     """
 
     inv_fc: str
@@ -353,18 +389,24 @@ class DualInverterControl(ControlBlock):
 
     def __post_init__(self):
         _pmsm("DualInverterControl", self.machine)
-        if self.zero_sequence not in _ZERO_SEQ:
-            raise ParameterError(f"DualInverterControl: zero_sequence must be one of {list(_ZERO_SEQ)}")
+        _choice("DualInverterControl", "zero_sequence", self.zero_sequence, _ZERO_SEQ)
         for p in ("f_c", "u_fc", "u_bat"):
             _num("DualInverterControl", p, getattr(self, p), 0.0, None, lo_open=True)
         _num("DualInverterControl", "P_fc_ref", self.P_fc_ref, 0.0)
         _num("DualInverterControl", "m_max", self.m_max, 0.0, 1.2, lo_open=True)
         _num("DualInverterControl", "k_fw", self.k_fw, 0.0)
         _num("DualInverterControl", "fw_margin", self.fw_margin, 0.0, 1.0, lo_open=True)
-        if self.sampling not in _SAMPLING:
-            raise ParameterError(f"DualInverterControl: sampling must be one of {list(_SAMPLING)}")
-        if self.delay not in (0, 1):
-            raise ParameterError("DualInverterControl: delay must be 0 or 1")
+        _num("DualInverterControl", "alpha_c", self.alpha_c, 0.0)
+        _num("DualInverterControl", "ki_p", self.ki_p)
+        _num("DualInverterControl", "dead_time", self.dead_time, 0.0, 0.25 / self.f_c)
+        _phase("DualInverterControl", "t_c0", self.t_c0, self.f_c)
+        if not isinstance(self.interleave, (bool, np.bool_)):
+            raise ParameterError(f"DualInverterControl: interleave must be True or False, got {self.interleave!r}")
+        _choice("DualInverterControl", "sampling", self.sampling, _SAMPLING)
+        _delay("DualInverterControl", self.delay)
+        _opt_probe("DualInverterControl", "u_fc_probe", self.u_fc_probe, "V")
+        _opt_probe("DualInverterControl", "u_bat_probe", self.u_bat_probe, "V")
+        _opt_probe("DualInverterControl", "i_fc_probe", self.i_fc_probe, "I")
         if not getattr(self.machine, "open_winding", False):
             raise ParameterError("DualInverterControl: machine must be an open-winding PMSM (six terminals)")
 
@@ -407,6 +449,29 @@ class DualInverterControl(ControlBlock):
         return BLK_DUAL, np.array(par, float), 12, tc0
 
 
+def _num_seq(owner, pname, v):
+    """``v`` as a 1-D float array, or a :class:`ParameterError` naming ``owner`` and ``pname``.
+
+    A sequence of numbers (not a string; no strings or bools among its items, which
+    ``float()`` would take; no int beyond the float range); finiteness and shape are
+    the caller's to check.
+    """
+    if isinstance(v, np.ndarray) and v.dtype.kind in "iuf":
+        return v.astype(float)
+    bad = isinstance(v, (str, bytes)) or not hasattr(v, "__iter__")
+    if not bad:
+        items = list(v)
+        bad = any(isinstance(x, (bool, np.bool_, str, bytes)) for x in items)
+    if not bad:
+        try:
+            return np.asarray(items, float)
+        except (TypeError, ValueError, OverflowError):
+            pass
+    text = repr(v)
+    raise ParameterError(f"{owner}: {pname} must be a sequence of numbers, got "
+                         + (text if len(text) <= 80 else text[:77] + "..."))
+
+
 def _pmsm(owner, machine):
     """The ``machine`` of a block must be a PMSM component (the object, not its name)."""
     from ..machines import PMSM
@@ -418,6 +483,20 @@ def _pmsm(owner, machine):
 
 _KIND_NAMES = {"R": "resistor", "L": "inductor", "C": "capacitor", "V": "voltage source", "I": "current source",
                "SW": "switch", "T": "transistor", "D": "diode"}
+
+
+def _delay(owner, delay):
+    """A computation delay must be 0 or 1 samples (an int or a float; a bool is no number)."""
+    if (isinstance(delay, (bool, np.bool_)) or not isinstance(delay, (int, float, np.integer, np.floating))
+            or delay not in (0, 1)):
+        raise ParameterError(f"{owner}: delay must be 0 or 1, got {delay!r}")
+
+
+def _opt_probe(owner, pname, probe, kind):
+    """An optional probe parameter: empty (``""`` or None: none) or a probe of ``kind``."""
+    if probe is None or (isinstance(probe, str) and probe == ""):
+        return
+    _probe_kind(owner, pname, probe, kind)
 
 
 def _probe_kind(owner, pname, probe, kind):
@@ -489,7 +568,9 @@ class SupervisorBlock(ControlBlock):
     Parameters
     ----------
     params : SupervisorParams
+        The supervisor's parameters (P_rated, P_min, tau_f, dP_max).
     demand_signal, out_signal : str
+        Bus signals read (the demand [W]) and written (the FC power reference [W]).
     f_s : float
         Sampling rate [Hz].
     p_fc0 : float
@@ -503,6 +584,14 @@ class SupervisorBlock(ControlBlock):
     p_fc0: float = 0.0
 
     def __post_init__(self):
+        from ._supervisor import SupervisorParams
+
+        if not isinstance(self.params, SupervisorParams):
+            raise ParameterError(f"SupervisorBlock: params must be a SupervisorParams, got {self.params!r}")
+        for pname in ("demand_signal", "out_signal"):
+            sig = getattr(self, pname)
+            if not isinstance(sig, str) or not sig:
+                raise ParameterError(f"SupervisorBlock: {pname} must be a bus signal name, got {sig!r}")
         _num("SupervisorBlock", "f_s", self.f_s, 0.0, None, lo_open=True)
         _num("SupervisorBlock", "p_fc0", self.p_fc0, 0.0)
 
@@ -562,8 +651,8 @@ class SpeedProfile(_SpeedBlock):
 
     def __post_init__(self):
         self._check_machine("SpeedProfile")
-        t = np.asarray(self.t, float)
-        n = np.asarray(self.n_rpm, float)
+        t = _num_seq("SpeedProfile", "t", self.t)
+        n = _num_seq("SpeedProfile", "n_rpm", self.n_rpm)
         if t.ndim != 1 or t.shape != n.shape or len(t) < 1 or not np.all(np.isfinite(t)) or not np.all(np.isfinite(n)):
             raise ParameterError("SpeedProfile: t and n_rpm must be equal-length finite sequences")
         if np.any(np.diff(t) <= 0):
@@ -646,8 +735,8 @@ class SignalProfile(ControlBlock):
 
     def __post_init__(self):
         _num("SignalProfile", "f_s", self.f_s, 0.0, None, lo_open=True)
-        t = np.asarray(self.t, float)
-        v = np.asarray(self.values, float)
+        t = _num_seq("SignalProfile", "t", self.t)
+        v = _num_seq("SignalProfile", "values", self.values)
         if t.ndim != 1 or t.shape != v.shape or len(t) < 1 or not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
             raise ParameterError("SignalProfile: t and values must be equal-length finite sequences")
         if np.any(np.diff(t) <= 0):

@@ -244,3 +244,20 @@ def test_profile_points_as_lists_tuples_and_arrays_are_taken(make, owner, vname)
     assert a == b and a.t == (0.0, 1.5)
     with pytest.raises(ParameterError, match=f"{owner}: t and {vname} must be equal-length finite sequences"):
         make([0.0, 1.0], [1.0, np.nan])
+
+
+def test_boost_regulates_the_mean_current_in_discontinuous_conduction():
+    """At 3 A (the boundary is 8.3 A here) the current starts every on-interval at zero and
+    the sample at its centre is half the peak: the controller regulated that sample, so the
+    mean was i_ref (d + d_2) ~ 0.6 i_ref (the drive cycle's stack delivered 1.97 of 3.5 kW
+    at standstill). Now the period average is regulated; in CCM (50 A) nothing changed."""
+    kw = dict(t_end=20e-3, dt=1e-6, probes=["I(Lb)"], settings={"record_substeps": True})
+    T = 1 / 20e3
+    for i_ref in (3.0, 6.0, 50.0):
+        r = simulate(_boost_circuit(), controls=[_boost(i_ref=i_ref)], **kw)
+        t, i = r.t, np.asarray(r["I(Lb)"])
+        sel = t >= t[-1] - 100 * T - 1e-12  # the last 100 periods (piecewise linear: trapezoid is exact)
+        mean = np.trapezoid(i[sel], t[sel]) / (t[sel][-1] - t[sel][0])
+        assert mean == pytest.approx(i_ref, rel=2e-3), (i_ref, mean)
+        if i_ref < 8.0:
+            assert np.min(i[sel]) == pytest.approx(0.0, abs=1e-9)  # (discontinuous indeed)

@@ -77,16 +77,20 @@ def test_in_kernel_supervisor_drives_the_fc_reference(build_name):
 def test_fc_source_stays_on_its_curve_at_light_load():
     """At 3.5 kW the operating current (~10 A) sits at the PWL breakpoint of the steep
     activation region; the sampled Thevenin source must keep the terminal voltage on
-    the polarization curve (it ran away to ~388 V with the local-segment resistance)."""
+    the polarization curve (it ran away to ~388 V with the local-segment resistance). The
+    boost is in discontinuous conduction there: its controller regulates the period-average
+    current, so the stack delivers the 3.5 kW (regulating the on-interval's centre sample it
+    settled at ~63 % of it; 30 ms, before the stack's RC had settled, hid that)."""
     from pwlsim import simulate
     from pwlsim.studies import build_conventional
 
     sc = load_scenario()
     s = build_conventional(sc, p_fc=3.5e3)
-    r = simulate(s.circuit, t_end=0.03, dt=1e-6, controls=s.controls, probes=["V(fc)"], decimation=10)
-    last = r.t > 0.025
+    r = simulate(s.circuit, t_end=0.12, dt=1e-6, controls=s.controls, probes=["V(fc)"], decimation=10)
+    last = r.t > 0.11
     i_fc = np.maximum(r["I(Dfc)"][last], 0.0)
     v_fc = r["V(fc)"][last]
+    assert np.mean(v_fc * i_fc) == pytest.approx(3.5e3, rel=5e-3)
     # on the stack's piecewise-linear curve (the circuit's model; in the first segment
     # the chord lies up to ~1 % above the smooth polarization curve)
     assert np.mean(v_fc) == pytest.approx(np.mean(sc.fuel_cell.pwl().V(i_fc)), rel=1e-3)

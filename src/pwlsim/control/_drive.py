@@ -218,7 +218,8 @@ class BoostCurrentControl(ControlBlock):
     f_sw : float
         Switching frequency [Hz].
     L : float
-        Inductance [H] (for the PI gains).
+        Inductance [H] (for the PI gains, and to tell discontinuous conduction, where
+        the controller regulates the period-average current computed from the sample).
     v_out : float
         Nominal output voltage [V] (``v_out_probe`` empty).
     i_ref : float, optional
@@ -290,7 +291,8 @@ class BoostCurrentControl(ControlBlock):
         t0 = _last_start(self.t0, self.f_sw)  # (t0 < 0: a phase shift)
         par = [self.f_sw, t0, _gate(netlist, "BoostCurrentControl", self.gate), _row(probes, f"I({self.inductor})"),
                _row(probes, self.v_in_probe), _row(probes, self.v_out_probe) if self.v_out_probe else -1, self.v_out,
-               kp, ki, self.i_ref, p_bus, _bus(bus, f"{self.gate}.duty"), _bus(bus, f"{self.gate}.i_ref"), self.d_max]
+               kp, ki, self.i_ref, p_bus, _bus(bus, f"{self.gate}.duty"), _bus(bus, f"{self.gate}.i_ref"), self.d_max,
+               self.L]
         return BLK_BOOST, np.array(par, float), 3, t0
 
 

@@ -16,6 +16,8 @@ inverse Park transform then uses the rotor angle at the middle of the interval
 where the voltage is applied.
 """
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -315,7 +317,7 @@ def foc_sample(par, st, t, y, bus, eq):
 # --------------------------------------------------------------------------- boost
 # par: 0 f_sw, 1 t0 (a carrier minimum), 2 gate, 3 row i_L, 4 row v_in, 5 row v_out (-1: nominal),
 #      6 v_out_nom, 7 kp, 8 ki, 9 i_ref, 10 bus P_ref (-1: use i_ref), 11 bus duty, 12 bus i_ref out,
-#      13 d_max
+#      13 d_max, 14 L
 # st:  0 k, 1 integrator, 2 duty
 @njit(cache=True, _nrt=False)
 def boost_sample(par, st, t, y, bus, eq):
@@ -323,6 +325,14 @@ def boost_sample(par, st, t, y, bus, eq):
 
     The switch is on in an interval centred on every carrier minimum (where the
     inductor current equals its period average in CCM, so the sample is ripple-free).
+    In discontinuous conduction the current starts each on-interval at zero, so the
+    sample is half the peak, ``v_in d T / (2 L)`` at most, and the period average is the
+    sample times ``d + d_2`` with the fall time ``d_2 T = 2 i L / (v_out - v_in)``: the
+    controller regulates that average (it regulated the sample: at light load the mean
+    current, and the FC power, were ~56 % of the reference). A sample above the rise
+    from zero is CCM, unchanged; at the boundary both give the same. The duty
+    feed-forward is the smaller of the CCM duty ``1 - v_in / v_out`` and the DCM duty
+    that gives ``i_ref`` as the average, ``sqrt(2 L i_ref (v_out - v_in) / (v_in v_out T))``.
     """
     fsw, t0, g = par[0], par[1], int(par[2])
     T = 1.0 / fsw
@@ -335,8 +345,14 @@ def boost_sample(par, st, t, y, bus, eq):
         i_ref = bus[int(par[10])] / max(v_in, 1.0)
     else:
         i_ref = par[9]
+    d_prev, L = st[2], par[14]
+    if d_prev > 0.0 and v_out > v_in > 0.0 and i_L > 0.0 and i_L <= v_in * d_prev * T / (2.0 * L) * (1.0 + 1e-6):
+        i_L *= min(1.0, d_prev + 2.0 * i_L * L / ((v_out - v_in) * T))  # DCM: the period average
     e = i_ref - i_L
     d_ff = 1.0 - v_in / v_out if v_out > 0 else 0.0
+    if v_out > v_in > 0.0 and i_ref > 0.0:
+        # feed-forward of the duty that gives i_ref as a DCM average, where that is below the CCM duty
+        d_ff = min(d_ff, math.sqrt(2.0 * L * i_ref * (v_out - v_in) / (v_in * v_out * T)))
     d = d_ff + par[7] * e / max(v_out, 1.0) + st[1]
     d_max = par[13]
     d_sat = min(d_max, max(0.0, d))

@@ -173,7 +173,8 @@ ASSUMPTION_NOTES: dict[str, str] = {
                              "urban).",
     "operating_point.speed_rpm": "1500 rpm: FC inverter alone delivers 50 kW with m_fc <= 0.82 and the battery "
                                  "inverter supplies the reactive voltage with m_bat = 0.97 (<= 1 only below "
-                                 "~1760 rpm at P_e = 50 kW); conventional m = 0.56. Lower speed = more current, "
+                                 "~1760 rpm at P_e = 50 kW with the FC voltage in phase with the current, ~1900 rpm "
+                                 "with the controller's chord split at m_bat = 1); conventional m = 0.56. Lower speed = more current, "
                                  "more copper loss, ratio conventional/dual closer to 1.",
     "operating_point.torque": "280.9 N m: motor electrical input 50 kW at 1500 rpm (I_pk 295 A, 44.1 kW shaft).",
     "dc_link.C_fc": "1 mF film capacitor at the FC inverter (stack is not stiff); ~2-3 % ripple at 50 kW; "
@@ -378,7 +379,9 @@ class OperatingPoint:
         deliver 50 kW in the SPWM linear range (``m_fc <= 1`` needs
         ``I_pk >= 4 P/(3 V_fc) = 243 A``) while the battery inverter supplies the
         reactive voltage ``ω_e L_s I_pk`` with ``m_bat <= 1``; with the motor taking the
-        FC power (``P_e = 50 kW``) both hold only below ≈ 1760 rpm.  1500 rpm leaves 3 %
+        FC power (``P_e = 50 kW``) both hold only below ≈ 1760 rpm with the FC voltage in
+        phase with the current (the reachability check), ≈ 1900 rpm with the
+        controller's chord split at ``m_bat = 1`` (no margin).  1500 rpm leaves 3 %
         margin on ``m_bat`` (0.971) for ripple and dead time; ``m_fc`` = 0.81–0.82,
         conventional ``m = 0.562``.  Effect: lower speed = more current = more copper
         loss (ratio conventional/dual → 1); the analytic ratio rises with speed.

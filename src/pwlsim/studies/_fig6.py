@@ -897,9 +897,10 @@ def run_fig6(out_dir, scenario=None, *, dt=1e-6, t_settle=None, n_periods=2, int
     sweep_speeds_rpm : sequence of float, optional
         Speeds [rpm] of the simulated ratio sweep at the scenario's FC power (torque such that the
         motor input equals it); the scenario's own speed reuses the main point.  Empty: no sweep.
-        Default 1000/1500/1600 rpm: at 1700 rpm and above the dual drive does not reach the point
-        in closed loop (its analytic battery-inverter modulation index is 0.994-0.999, no margin
-        for the controller's transients and the PWM ripple).
+        Default 1000/1500/1600 rpm, where the battery inverter keeps a margin: at 1700-1750 rpm
+        its analytic modulation index is 0.994-0.999, and from ~1800 rpm the controller's chord
+        split holds it at its limit (1.0; in closed loop the drive still reaches the point up to
+        ~1875 rpm, torque within 0.02 %, with no margin for transients and the PWM ripple).
     analytic_speeds_rpm : sequence of float, optional
         Speeds [rpm] of the analytic sweep (:func:`ratio_sweep`); default 250–3000 rpm.
     quick : bool

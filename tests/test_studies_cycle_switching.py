@@ -93,7 +93,9 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     assert main(["cycle-switching", "highway", "--t-end", "1.0", "--out", str(out)]) == 0
     res = json.loads((out / "cycle_switching_highway.json").read_text())
     assert res["t_end_s"] == pytest.approx(1.0) and res["system"] == "conventional"
-    assert "analytic tier (whole cycle)" in capsys.readouterr().out
+    # HWFET's first second does not move: no analytic tier over it (it printed the whole
+    # cycle's value beside the window's)
+    assert "no analytic tier over this window" in capsys.readouterr().out and res["eta_analytic_tier"] is None
     assert main(["cycle-switching", "highway", "--t-end", "99999", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end" in err[0]
@@ -179,3 +181,21 @@ def test_switching_sink_books_as_extract_losses_does():
     assert sink.E[("inv", "D_rec")] == pytest.approx([0.0, E50], abs=1e-15)
     with pytest.raises(ParameterError, match="'inv.s' is a bidirectional Switch"):
         _SwitchingEnergy(["inv.s"], ["SW"], {"inv": dev}, 1e-3, 1, 1e-8)
+
+
+def test_the_analytic_tier_beside_a_partial_run_covers_the_same_window():
+    """cycle-switching --t-end 120 put the whole HWFET's analytic eq. 19 (94.93 %) beside
+    the first 120 s of the switching run (94.03 %); over the same 120 s it is 93.86 %."""
+    from pwlsim.cli import _analytic_over
+    from pwlsim.studies import run_cycle
+    from pwlsim.vehicle import DriveCycle
+
+    sc = load_scenario()
+    cyc = sc.cycle("highway")
+    eta, win = _analytic_over(sc, "highway", "conventional", 120.0)
+    keep = cyc.t <= 120.0
+    ref = run_cycle(sc, DriveCycle("part", cyc.t[keep], cyc.v[keep])).efficiency("conventional")["eta"]
+    assert win == [0.0, 120.0] and eta == pytest.approx(ref, rel=1e-12)
+    whole = run_cycle(sc, "highway").efficiency("conventional")["eta"]
+    assert abs(eta - whole) > 5e-3  # (the whole cycle's value is another number)
+    assert _analytic_over(sc, "highway", "conventional", float(cyc.t[-1]))[0] == pytest.approx(whole, rel=1e-12)

@@ -339,9 +339,28 @@ def _cmd_study(a):
     return 0
 
 
+def _analytic_over(sc, cycle, system, t_end):
+    """Eq. 19 of the analytic tier over [0, t_end] of the cycle (the window the switching
+    run covered; the whole cycle's value beside a part of it compared unlike things)."""
+    from ._errors import ScenarioError
+    from .studies import run_cycle
+    from .vehicle import DriveCycle
+
+    cyc = sc.cycle(cycle)
+    if t_end < cyc.t[-1]:
+        keep = cyc.t <= t_end + 1e-9
+        if keep.sum() < 2:  # (less than one of the schedule's intervals)
+            return None, [float(cyc.t[0]), float(t_end)]
+        cyc = DriveCycle(f"{cyc.name} [0, {t_end:g} s]", cyc.t[keep], cyc.v[keep])
+    try:
+        eta = run_cycle(sc, cyc).efficiency(system)["eta"]
+    except ScenarioError:  # (a window that never moves, or brakes more than it drives)
+        eta = None
+    return eta, [float(cyc.t[0]), float(cyc.t[-1])]
+
+
 def _cmd_cycle_switching(a):
     from .scenario import load_scenario
-    from .studies import run_cycle
     from .studies._cycle_switching import run_cycle_switching
 
     sc = load_scenario(a.scenario)
@@ -349,7 +368,7 @@ def _cmd_cycle_switching(a):
     res = run_cycle_switching(sc, a.cycle, dt=a.dt, t_end=a.t_end, progress=sys.stderr.isatty(), system=a.system,
                               specialise=a.specialise)
     res.pop("_series")
-    res["eta_analytic_tier"] = run_cycle(sc, a.cycle).efficiency(a.system)["eta"]
+    res["eta_analytic_tier"], res["analytic_tier_window_s"] = _analytic_over(sc, a.cycle, a.system, res["t_end_s"])
     suffix = "" if a.system == "conventional" else "_dual_inverter"
     path = os.path.join(a.out, f"cycle_switching_{a.cycle}{suffix}.json")
     _write_atomic(path, json.dumps(res, indent=1, default=float))
@@ -358,7 +377,9 @@ def _cmd_cycle_switching(a):
     else:
         print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
-              f"{100 * res['eta_analytic_tier']:.2f} % analytic tier (whole cycle)")
+              + (f"{100 * res['eta_analytic_tier']:.2f} % analytic tier over the same "
+                 f"{res['analytic_tier_window_s'][1]:.0f} s" if res["eta_analytic_tier"] is not None
+                 else "no analytic tier over this window (eq. 19 undefined there)"))
     return 0
 
 

@@ -261,3 +261,21 @@ def test_boost_regulates_the_mean_current_in_discontinuous_conduction():
         assert mean == pytest.approx(i_ref, rel=2e-3), (i_ref, mean)
         if i_ref < 8.0:
             assert np.min(i[sel]) == pytest.approx(0.0, abs=1e-9)  # (discontinuous indeed)
+
+
+def test_blocks_refuse_names_that_are_not_strings():
+    """FuelCellThevenin(pwl=None) raised AttributeError at compile; SPWM3 with inverter=5
+    failed later as an unknown gate, MechanicalLoad with a signal of 5 at compile."""
+    from pwlsim.control import SPWM3, FuelCellThevenin, MechanicalLoad
+    from pwlsim.sources import FuelCellParams
+
+    pwl = FuelCellParams().pwl()
+    FuelCellThevenin("fc.E", "I(Dfc)", pwl, 1.0, 20e3)  # valid
+    with pytest.raises(ParameterError, match="FuelCellThevenin: pwl must be a FuelCellPWL"):
+        FuelCellThevenin("fc.E", "I(Dfc)", None, 1.0, 20e3)
+    with pytest.raises(ParameterError, match="FuelCellThevenin: signal must be a bus signal name"):
+        FuelCellThevenin(5, "I(Dfc)", pwl, 1.0, 20e3)
+    with pytest.raises(ParameterError, match="SPWM3: inverter must be the name"):
+        SPWM3(5, 20e3, 0.8, 50.0)
+    with pytest.raises(ParameterError, match="MechanicalLoad: torque_current_signal must be a bus signal name"):
+        MechanicalLoad(M_SPEED, J=0.1, torque_current_signal=5)

@@ -539,6 +539,14 @@ class FuelCellThevenin(ControlBlock):
     f_s: float
 
     def __post_init__(self):
+        from ..sources import FuelCellPWL
+
+        if not isinstance(self.signal, str) or not self.signal:
+            raise ParameterError(f"FuelCellThevenin: signal must be a bus signal name (a non-empty string), "
+                                 f"got {self.signal!r}")
+        if not isinstance(self.pwl, FuelCellPWL):
+            raise ParameterError(f"FuelCellThevenin: pwl must be a FuelCellPWL (FuelCellParams(...).pwl()), "
+                                 f"got {type(self.pwl).__name__} {self.pwl!r:.60}")
         _num("FuelCellThevenin", "R_series", self.R_series, 0.0)
         _num("FuelCellThevenin", "f_s", self.f_s, 0.0, None, lo_open=True)
         _probe_kind("FuelCellThevenin", "current_probe", self.current_probe, "I")
@@ -699,6 +707,9 @@ class MechanicalLoad(_SpeedBlock):
 
     def __post_init__(self):
         self._check_machine("MechanicalLoad")
+        if not isinstance(self.torque_current_signal, str) or not self.torque_current_signal:
+            raise ParameterError(f"MechanicalLoad: torque_current_signal must be a bus signal name (a non-empty "
+                                 f"string), got {self.torque_current_signal!r}")
         _num("MechanicalLoad", "J", self.J, 0.0, None, lo_open=True)
         _num("MechanicalLoad", "B_visc", self.B_visc, 0.0)
         _num("MechanicalLoad", "T_load", self.T_load)

@@ -266,6 +266,9 @@ class SPWM3(ControlBlock):
     zero_sequence: str = "none"
 
     def __post_init__(self):
+        if not isinstance(self.inverter, str) or not self.inverter:
+            raise ParameterError(f"SPWM3: inverter must be the name of a ThreePhaseInverter (a string), got "
+                                 f"{self.inverter!r}")
         _num("SPWM3", "f_c", self.f_c, 0.0, None, lo_open=True)
         _num("SPWM3", "m", self.m, 0.0, 1.5)
         _choice("SPWM3", "zero_sequence", self.zero_sequence, _ZERO_SEQ)

@@ -697,10 +697,20 @@ def test_an_x0_that_breaks_an_inductor_cutset_names_x0():
 
     c = Circuit("ll").add(VoltageSource("V1", "a", "0", value=10.0)).add(Resistor("R1", "a", "b", R=1.0)).add(
         Inductor("L1", "b", "m", L=1e-3)).add(Inductor("L2", "m", "0", L=2e-3))
-    with pytest.raises(ParameterError, match=r"x0: the initial current of inductor\(s\) L1, L2 has no path"):
+    with pytest.raises(ParameterError, match=r"x0: the initial currents of inductor\(s\) L1, L2 break a constraint"):
         simulate(c, 1e-4, 1e-5, x0=[1.0, 0.0])
     r = simulate(c, 1e-4, 1e-5, x0=[1.0, 1.0])  # consistent: runs
     assert r.final_state[0] == pytest.approx(r.final_state[1])
+    # an R-L loop closed by a transistor gated on from t = 0: x0 is consistent, but the
+    # initial configuration is resolved before the first gate edge (all gates low): the
+    # message says so instead of blaming x0 (or switching)
+    from pwlsim.circuit import Transistor
+    from pwlsim.control import PWM
+
+    c2 = Circuit("rlt").add(Inductor("L1", "0", "b", L=1e-3)).add(Resistor("R1", "b", "a", R=1.0)).add(
+        Transistor("S1", "a", "0", "g", antiparallel=False))
+    with pytest.raises(SimulationError, match="resolved with every gate low, before the controls' first gate edges"):
+        simulate(c2, 1e-4, 1e-5, controls=[PWM("g", 1e3, 0.9)], x0=[2.0])
 
 
 def test_an_ideal_diode_across_a_source_is_a_short_circuit():

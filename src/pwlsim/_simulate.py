@@ -727,6 +727,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got {x0!r}") from None
     if x.shape != (n,) or not np.all(np.isfinite(x)):
         raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got shape {x.shape}")
+    x_given = x.copy()  # (for the message of an initial state with no path at t = 0)
     fst = np.zeros(K.N_FST)
     ist = np.zeros(K.N_IST, np.int64)
     ist[K.I_PENDING] = 1
@@ -849,7 +850,7 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                         chunks_evm.append(ev_mask[:e_n].copy())
                     ist[K.I_EV_N] = 0
                 continue
-            _raise_kernel_error(status, ss, cache, fst, ist, net, controls)
+            _raise_kernel_error(status, ss, cache, fst, ist, net, controls, x_given)
         wall = time.perf_counter() - wall0
         bad = [name for name, v in zip(int_names, acc) if not math.isfinite(v)]
         if bad:
@@ -971,7 +972,49 @@ def _state_probes(net):
     return out
 
 
-def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=()):
+def _x0_cutset_violations(net, x0, rtol=1e-9):
+    """Inductors whose x0 currents break a constraint that holds in every configuration.
+
+    With every switching device conducting (the most connected case), the nodes joined
+    by resistors, capacitors, voltage sources and devices form supernodes; the inductor
+    currents into each must sum to zero in any configuration (series inductors, a star
+    point). Supernodes with a current source are skipped (its value decides). Returns
+    the names of the inductors of the violated supernodes.
+    """
+    parent = {}
+
+    def find(a):
+        parent.setdefault(a, a)
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for p in net.prims:
+        find(p.n1), find(p.n2)
+        if p.kind not in ("L", "I"):
+            parent[find(p.n1)] = find(p.n2)
+    total, members, with_source = {}, {}, set()
+    for p in net.prims:
+        if p.kind == "I":
+            with_source.update((find(p.n1), find(p.n2)))
+    for j, k in enumerate(net.inductors):
+        p = net.prims[k]
+        a, b = find(p.n1), find(p.n2)
+        if a == b:
+            continue
+        for node, sign in ((a, -1.0), (b, 1.0)):  # (the current flows n1 -> n2 through the inductor)
+            total[node] = total.get(node, 0.0) + sign * x0[j]
+            members.setdefault(node, []).append(p.name)
+    scale = max(1.0, float(np.max(np.abs(x0[:len(net.inductors)]), initial=0.0)))
+    bad = []
+    for node, tot in total.items():
+        if node not in with_source and abs(tot) > rtol * scale:
+            bad += [m for m in members[node] if m not in bad]
+    return bad
+
+
+def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=(), x0=None):
     t = fst[K.F_ERR_T]
     mask = int(ist[K.I_ERR_MASK])
     where = f"t = {t:.9g} s, configuration {ss.describe(mask)}"
@@ -994,11 +1037,17 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=()):
         if t == 0.0 and int(ist[K.I_STEP]) == 0 and src:  # nothing has switched yet
             raise SimulationError(f"{where}: the current of {whose} has no path at t = 0 (the gates at t = 0 "
                                   "leave it none)")
-        if t == 0.0 and int(ist[K.I_STEP]) == 0:  # nothing has switched yet: the initial state is at fault
-            raise ParameterError(f"x0: the initial current of {whose} has no path in the configuration at t = 0 "
-                                 f"({ss.describe(mask)}): inductors in series or on a star point without a "
-                                 "return carry one current between them, so x0 must give them consistent "
-                                 "currents (or the gates at t = 0 must let a device carry the difference)")
+        if t == 0.0 and int(ist[K.I_STEP]) == 0:  # nothing has switched yet
+            bad = _x0_cutset_violations(net, x0) if x0 is not None else []
+            if bad:  # a constraint of every configuration: the initial state is at fault
+                raise ParameterError(f"x0: the initial currents of inductor(s) {', '.join(bad)} break a constraint "
+                                     "that holds in every configuration (inductors in series, or on a star point "
+                                     "without a return, carry one current between them): give them consistent "
+                                     "currents")
+            raise SimulationError(f"{where}: the initial current of {whose} has no path: the initial configuration "
+                                  "is resolved with every gate low, before the controls' first gate edges, so an "
+                                  "initial current must have a path through diodes (or be zero) even where a "
+                                  "gate comes on at t = 0")
         raise SimulationError(f"{where}: switching interrupts the current of {whose} with no free-wheeling path")
     if status == K.ST_ERR_SHORT:
         i = cache.masks.index(mask)

@@ -1051,7 +1051,14 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=(), x0=None):
         raise SimulationError(f"{where}: switching interrupts the current of {whose} with no free-wheeling path")
     if status == K.ST_ERR_SHORT:
         i = cache.masks.index(mask)
-        raise SimulationError(f"{where}: short circuit (shoot-through) through {cache.data[i].loop_text}")
+        loop = cache.data[i].loop_text
+        kinds = {net.prims[k].kind for k in (net.prim_by_name(nm) for nm in loop.split(", ")) if k >= 0}
+        if "D" in kinds and not kinds & {"T", "SW"}:  # no gated device: an ideal diode closes the loop
+            raise SimulationError(f"{where}: short circuit through {loop}: an ideal diode (R_on = 0) closes a loop "
+                                  "of voltage sources / capacitors (e.g. a capacitor charged from a source through "
+                                  "it), whose charge impulse pwlsim does not model: give the diode R_on > 0 "
+                                  "(e.g. 1 mOhm)")
+        raise SimulationError(f"{where}: short circuit (shoot-through) through {loop}")
     if status == K.ST_ERR_CHATTER:
         # a diode that closes a loop of voltage branches (forward-biased across a source or
         # a capacitor, nothing to limit its current) is turned off again and again: a short

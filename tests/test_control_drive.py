@@ -279,3 +279,27 @@ def test_blocks_refuse_names_that_are_not_strings():
         SPWM3(5, 20e3, 0.8, 50.0)
     with pytest.raises(ParameterError, match="MechanicalLoad: torque_current_signal must be a bus signal name"):
         MechanicalLoad(M_SPEED, J=0.1, torque_current_signal=5)
+
+
+@pytest.mark.parametrize("R_s, C_in, L_circuit", [(0.5, 100e-6, 0.3e-3), (0.0, 0.0, 0.27e-3)])
+def test_boost_dcm_detection_tolerates_a_real_input_and_inductance(R_s, C_in, L_circuit):
+    """The DCM test had no margin: an input capacitor's droop (200 V behind 0.5 Ohm and
+    100 uF) or an inductor 10 % below the controller's L made every DCM sample read as CCM
+    and the controller regulated half the peak again (1.33 / 1.71 A mean for 3 A)."""
+    c = Circuit("b").add(VoltageSource("Vs", "s", "0", value=200.0))
+    if C_in:
+        c.add(Resistor("Rs", "s", "fc", R=R_s)).add(Capacitor("Cfc", "fc", "0", C=C_in))
+    else:
+        c.add(Resistor("Rs", "s", "fc", R=1e-3))
+    c.add(Inductor("Lb", "fc", "sw", L=L_circuit)).add(HalfBridge("boost", "p", "0", "sw")).add(
+        VoltageSource("Vbat", "p", "0", value=400.0))
+    x0 = [0.0, 200.0 - R_s * 3.0] if C_in else [0.0]
+    r = simulate(c, t_end=40e-3, dt=1e-6, controls=[_boost(i_ref=3.0)], probes=["I(Lb)"], x0=x0,
+                 settings={"record_substeps": True})
+    T = 1 / 20e3
+    t, i = r.t, np.asarray(r["I(Lb)"])
+    sel = t >= t[-1] - 100 * T - 1e-12
+    mean = np.trapezoid(i[sel], t[sel]) / (t[sel][-1] - t[sel][0])
+    # (with the inductance 10 % off the controller's L the fall time, and so the estimated
+    # average, is ~5 % off: 2.89 A; the sample-as-CCM error was -43 %)
+    assert mean == pytest.approx(3.0, rel=1e-2 if L_circuit == 0.3e-3 else 5e-2)

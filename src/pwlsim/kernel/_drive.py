@@ -329,8 +329,12 @@ def boost_sample(par, st, t, y, bus, eq):
     sample is half the peak, ``v_in d T / (2 L)`` at most, and the period average is the
     sample times ``d + d_2`` with the fall time ``d_2 T = 2 i L / (v_out - v_in)``: the
     controller regulates that average (it regulated the sample: at light load the mean
-    current, and the FC power, were ~56 % of the reference). A sample above the rise
-    from zero is CCM, unchanged; at the boundary both give the same. The duty
+    current, and the FC power, were ~56 % of the reference). The test has a 25 % margin
+    (an input capacitor's droop or an inductance below ``L`` steepen the rise a little;
+    without it every DCM sample read as CCM); a CCM sample is unchanged either way, as
+    there ``d + d_2 >= 1`` caps the factor at 1. The fall time uses ``v_out`` as measured
+    (``v_out_probe``) or nominal: with the nominal value a DC link off it by x % gives
+    about that error in the DCM current. The duty
     feed-forward is the smaller of the CCM duty ``1 - v_in / v_out`` and the DCM duty
     that gives ``i_ref`` as the average, ``sqrt(2 L i_ref (v_out - v_in) / (v_in v_out T))``.
     """
@@ -346,7 +350,7 @@ def boost_sample(par, st, t, y, bus, eq):
     else:
         i_ref = par[9]
     d_prev, L = st[2], par[14]
-    if d_prev > 0.0 and v_out > v_in > 0.0 and i_L > 0.0 and i_L <= v_in * d_prev * T / (2.0 * L) * (1.0 + 1e-6):
+    if d_prev > 0.0 and v_out > v_in > 0.0 and i_L > 0.0 and i_L <= v_in * d_prev * T / (2.0 * L) * 1.25:
         i_L *= min(1.0, d_prev + 2.0 * i_L * L / ((v_out - v_in) * T))  # DCM: the period average
     e = i_ref - i_L
     d_ff = 1.0 - v_in / v_out if v_out > 0 else 0.0

@@ -522,8 +522,8 @@ def _measure(sc: Scenario, task: dict) -> dict:
         sel = slice(k0, k1 + 1)
         tw = t[sel]
         p_fc = _mean(tw, np.asarray(r[v_fc][sel]) * np.asarray(r["I(Dfc)"][sel]))
-        # the boost's sampled current control is exact in CCM only; in DCM (light load: 3.5 kW
-        # is deep DCM) its mean current differs: trim the reference as an outer power loop would
+        # the boost regulates its DCM average through a model of the ripple (its L and v_out); what
+        # that model misses at light load (3.5 kW is deep DCM) is trimmed as an outer power loop would
         if system != "conventional" or abs(p_fc - p_ref) <= 0.2 * tol_P or p_fc <= 0.0 or attempt == 3:
             break
         hist.append((i_ref, p_fc))

@@ -733,3 +733,43 @@ def test_x0_of_strings_or_booleans_is_refused(x0):
         Inductor("L1", "b", "0", L=1e-3))
     with pytest.raises(ParameterError, match=r"x0 must be 1 finite values \['I\(L1\)'\]"):
         simulate(c, 1e-5, 1e-6, x0=x0)
+
+
+def test_chatter_at_a_valid_configuration_is_not_called_a_short(monkeypatch):
+    """The chatter message looks for a loop only in the configuration the kernel reports:
+    an ordinary commutation caches invalid neighbours (a leg's hi.T with lo.D), which made
+    a chatter at a valid configuration read as 'short circuit' (review)."""
+    import pwlsim._simulate as S
+    from pwlsim.circuit import HalfBridge, Inductor, Resistor
+    from pwlsim.control import PWM
+
+    caches, models = [], []
+    init_c, init_m = S._ConfigCache.__init__, S.StateSpaceModel.__init__
+    monkeypatch.setattr(S._ConfigCache, "__init__", lambda self, *a, **k: (init_c(self, *a, **k), caches.append(self))[0])
+    monkeypatch.setattr(S.StateSpaceModel, "__init__",
+                        lambda self, *a, **k: (init_m(self, *a, **k), models.append(self))[0])
+    c = (Circuit("hbx").add(VoltageSource("V1", "p", "0", value=400.0)).add(HalfBridge("leg", "p", "0", "sw"))
+         .add(Inductor("L1", "sw", "o", L=1e-3)).add(Resistor("R1", "o", "0", R=5.0)))
+    simulate(c, 2e-4, 1e-6, controls=[PWM("leg.hi", 20e3, 0.5, gate_comp="leg.lo", dead_time=1e-6)])
+    cache, ss = caches[-1], models[-1]
+    bad = [m for m, cfg in zip(cache.masks, cache.data) if getattr(cfg, "invalid", False)]
+    valid = [m for m, cfg in zip(cache.masks, cache.data) if not getattr(cfg, "invalid", False)
+             and any(bin(m ^ b).count("1") == 1 for b in bad)]
+    assert bad and valid
+    ist, fst = np.zeros(256, np.int64), np.zeros(256)
+    ist[S.K.I_ERR_MASK], fst[S.K.F_ERR_T], ist[S.K.I_STEP] = valid[0], 1e-4, 100
+    with pytest.raises(SimulationError, match="diode chatter"):
+        S._raise_kernel_error(S.K.ST_ERR_CHATTER, ss, cache, fst, ist, ss.net)
+
+
+def test_x0_of_number_objects_is_accepted():
+    """Refusing strings and bools must not refuse numbers held as objects (review)."""
+    from fractions import Fraction
+
+    from pwlsim.circuit import Circuit, Inductor, Resistor, VoltageSource
+
+    c = Circuit("rl").add(VoltageSource("V1", "a", "0", value=1.0)).add(Resistor("R1", "a", "b", R=1.0)).add(
+        Inductor("L1", "b", "0", L=1e-3))
+    ref = simulate(c, 1e-5, 1e-6, x0=[1.0]).final_state
+    for x0 in (np.array([1.0], dtype=object), [Fraction(1)], np.array([1]), [np.float32(1.0)]):
+        np.testing.assert_array_equal(simulate(c, 1e-5, 1e-6, x0=x0).final_state, ref)

@@ -720,8 +720,9 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
 
     # ---- state
     try:
-        if isinstance(x0, (str, bytes)) or (x0 is not None and np.asarray(x0).dtype.kind not in "iuf"):
-            raise TypeError  # "1", [True], objects: no initial state
+        if isinstance(x0, (str, bytes)) or (x0 is not None and any(
+                isinstance(v, (str, bytes, bool, np.bool_)) for v in np.asarray(x0, dtype=object).ravel())):
+            raise TypeError  # "1", [True]: no initial state (numpy takes them as numbers)
         x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).ravel()
     except (TypeError, ValueError):
         raise ParameterError(f"x0 must be {n} finite values {ss.net.state_names()}, got {x0!r}") from None
@@ -1035,8 +1036,9 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=(), x0=None):
             what.append(f"current source(s) {', '.join(src)}")
         whose = ' and '.join(what) or 'inductor(s) ?'
         if t == 0.0 and int(ist[K.I_STEP]) == 0 and src:  # nothing has switched yet
-            raise SimulationError(f"{where}: the current of {whose} has no path at t = 0 (the gates at t = 0 "
-                                  "leave it none)")
+            raise SimulationError(f"{where}: the current of {whose} has no path at t = 0: the initial "
+                                  "configuration is resolved with every gate low, before the controls' first gate "
+                                  "edges, so a current source needs a path through diodes or passive elements")
         if t == 0.0 and int(ist[K.I_STEP]) == 0:  # nothing has switched yet
             bad = _x0_cutset_violations(net, x0) if x0 is not None else []
             if bad:  # a constraint of every configuration: the initial state is at fault
@@ -1062,7 +1064,9 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=(), x0=None):
     if status == K.ST_ERR_CHATTER:
         # a diode that closes a loop of voltage branches (forward-biased across a source or
         # a capacitor, nothing to limit its current) is turned off again and again: a short
-        for cand in [mask] + [mask ^ (1 << d) for d in range(ss.nd)]:
+        # (the kernel reports that configuration itself; its neighbours may be invalid
+        # configurations an ordinary commutation visited, which say nothing here)
+        for cand in (mask,):
             if cand in cache.masks:
                 cfg = cache.data[cache.masks.index(cand)]
                 if getattr(cfg, "invalid", False) and cfg.loop_text:

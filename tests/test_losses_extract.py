@@ -191,3 +191,22 @@ def test_devices_default_to_the_modules_the_components_name(leg_run):
     assert extract_losses(named) == extract_losses(named, {"leg": DEV}) == extract_losses(res, {"leg": DEV})
     a, b = loss_series(named, None, 1e-3), loss_series(named, {"leg": DEV}, 1e-3)
     np.testing.assert_array_equal(a["leg"]["D_cond"], b["leg"]["D_cond"])
+
+
+def test_default_devices_of_a_dotted_component_name():
+    """A component named 'leg.1' keys its module by its devices' prefix 'leg' (the default
+    mapping used the component name, which matched no prefix); two dotted components with
+    different modules under one prefix cannot be defaulted and say so."""
+    from pwlsim.circuit import HalfBridge
+
+    def run(*legs):
+        c = Circuit("hb").add(VoltageSource("V", "p", "0", value=600.0))
+        for k, (name, dev) in enumerate(legs):
+            c.add(HalfBridge(name, "p", "0", f"a{k}", device=dev))
+            c.add(CurrentSource(f"I{k}", f"a{k}", "0", waveform="sine", amplitude=100.0, frequency=1e3))
+        return simulate(c, t_end=1e-3, dt=1e-6)
+
+    r = run(("leg.1", "FS400R12A2T4"))
+    assert extract_losses(r) == extract_losses(r, {"leg": DEV})
+    with pytest.raises(ParameterError, match="share the prefix 'leg' but name different modules"):
+        extract_losses(run(("leg.1", "FS400R12A2T4"), ("leg.2", "FF450R12KT4P")))

@@ -90,10 +90,26 @@ def _named_modules(result, fn):
         raise ParameterError(f"{fn}: no devices given, and no component of the run names its power module "
                              "(e.g. ThreePhaseInverter(..., device='FS400R12A2T4')): give devices={prefix: loss "
                              "model}, e.g. {'inv': load_device('FS400R12A2T4')}")
-    out = {}
+    # the extraction works per converter prefix (a device name's first dotted part): a
+    # component whose name has a dot ("leg.1") shares its prefix ("leg") with others
+    groups = {}
     for comp, name in mods.items():
+        groups.setdefault(comp.split(".")[0], {})[comp] = name
+    out = {}
+    for prefix, comps in groups.items():
+        names = set(comps.values())
+        if len(names) > 1:
+            raise ParameterError(f"{fn}: components {', '.join(map(repr, comps))} share the prefix {prefix!r} but "
+                                 f"name different modules ({', '.join(sorted(names))}): give devices explicitly")
+        orphans = [d for d in result.device_names if d.split(".")[0] == prefix
+                   and not any(d == c or d.startswith(c + ".") for c in comps)]
+        if orphans:
+            raise ParameterError(f"{fn}: devices {', '.join(orphans[:3])} share the prefix {prefix!r} with "
+                                 f"{', '.join(map(repr, comps))} but belong to no component that names a module: "
+                                 "give devices explicitly")
+        comp, name = next(iter(comps.items()))
         try:
-            out[comp] = load_device(name)
+            out[prefix] = load_device(name)
         except DeviceDataError as exc:
             raise ParameterError(f"{fn}: component {comp!r} names device {name!r}: {exc}") from None
     return out

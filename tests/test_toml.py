@@ -301,3 +301,24 @@ def test_simulation_values_are_checked_with_the_file_named(entry, expect):
     where --t-end overrode it, and otherwise named no file)."""
     msg = _err(MINIMAL + f"\n[simulation]\n{entry}\n")
     assert msg.startswith("<string>: ") and expect in msg, msg  # (loads_circuit's source name)
+
+
+def test_a_relative_device_file_is_found_beside_the_circuit_file(tmp_path, monkeypatch):
+    """device = "mods/x.toml" resolves against the circuit file's directory (it resolved
+    against the working directory once the name was checked, so the file loaded only from
+    its own folder; review)."""
+    import shutil
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "circuits" / "devices" / "FS400R12A2T4.toml"
+    proj = tmp_path / "proj"
+    (proj / "mods").mkdir(parents=True)
+    shutil.copy(src, proj / "mods" / "x.toml")
+    text = MINIMAL + '\n[[components]]\ntype = "half_bridge"\nname = "hb"\nnodes = ["in", "0", "sw"]\n' \
+                     'device = "mods/x.toml"\n\n[[components]]\ntype = "resistor"\nname = "Rsw"\n' \
+                     'nodes = ["sw", "0"]\nR = 10.0\n'
+    (proj / "c.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)  # not the circuit file's folder
+    cf = load_circuit(proj / "c.toml")
+    dev = [c for c in cf.circuit.components if c.name == "hb"][0].device
+    assert Path(dev) == proj / "mods" / "x.toml"

@@ -210,6 +210,11 @@ def loads_circuit(text, path=None):
             continue
         if not isinstance(typ, str) or typ.lower() not in COMPONENT_TYPES:
             raise CircuitError(f"{where}: unknown type {typ!r} (known: {sorted(set(COMPONENT_TYPES) | {'pmsm'})})")
+        dev = entry.get("device")
+        if path is not None and isinstance(dev, str) and (dev.endswith(".toml") or os.sep in dev) \
+                and not os.path.isabs(dev):
+            # a device file relative to the circuit file (as a device file's xml is to it)
+            entry = {**entry, "device": os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), dev))}
         circuit.add(_build(COMPONENT_TYPES[typ.lower()], where, entry))
     probes = doc.get("probes", [])
     if not isinstance(probes, list) or not all(isinstance(p, str) for p in probes):

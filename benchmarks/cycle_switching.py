@@ -22,7 +22,7 @@ import resource
 import time
 
 from pwlsim.scenario import load_scenario
-from pwlsim.studies import run_cycle
+from pwlsim.cli import _analytic_over
 from pwlsim.studies._cycle_switching import AUTO_SPECIALISE_T_END, cycle_references, run_cycle_switching
 
 from _worker import task_yardstick  # the host's speed before and after (see _worker.py)
@@ -55,7 +55,9 @@ def main():
                             specialise=a.specialise)
     o.pop("_series")
     yard.append(task_yardstick({"when": "after"}))
-    analytic = run_cycle(sc, a.cycle).efficiency(a.system)
+    # the analytic tier over the window the run covered (the whole cycle's beside a part of it
+    # compared unlike things)
+    eta_analytic, analytic_window = _analytic_over(sc, a.cycle, a.system, o["t_end_s"])
     row = {"case": "R4", "tool": "pwlsim (specialised)" if o["specialise"] else "pwlsim", "settings": {"cycle": a.cycle, "system": a.system, "dt": a.dt,
                                                          "losses": "extracted (event sink, integrals)",
                                                          "whole_cycle": a.t_end is None,
@@ -63,7 +65,7 @@ def main():
                                                          "specialise": o["specialise"]},
            "sim_s": o["t_end_s"], "wall_s": o["wall_s"], "sim_s_per_wall_s": o["sim_s_per_wall_s"],
            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "warm_up_call_s": warm,
-           "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": analytic["eta"],
+           "eta_switching_level": o["eta_eq19"]["eta"], "eta_analytic_tier": eta_analytic, "analytic_tier_window_s": analytic_window,
            "host_yardstick": yard, "float_environment": float_environment(), "detail": o}
     text = json.dumps(row, indent=1, default=float)
     print(text)

@@ -95,7 +95,7 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     assert res["t_end_s"] == pytest.approx(1.0) and res["system"] == "conventional"
     # HWFET's first second does not move: no analytic tier over it (it printed the whole
     # cycle's value beside the window's)
-    assert "no analytic tier over this window" in capsys.readouterr().out and res["eta_analytic_tier"] is None
+    assert "no analytic tier over [0, 1] s of the schedule" in capsys.readouterr().out and res["eta_analytic_tier"] is None
     assert main(["cycle-switching", "highway", "--t-end", "99999", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end" in err[0]
@@ -199,3 +199,14 @@ def test_the_analytic_tier_beside_a_partial_run_covers_the_same_window():
     whole = run_cycle(sc, "highway").efficiency("conventional")["eta"]
     assert abs(eta - whole) > 5e-3  # (the whole cycle's value is another number)
     assert _analytic_over(sc, "highway", "conventional", float(cyc.t[-1]))[0] == pytest.approx(whole, rel=1e-12)
+
+
+def test_the_analytic_window_text_names_the_span():
+    """--t-end 20.5 printed 'over the same 20 s'; a run shorter than a schedule interval
+    printed 'eq. 19 undefined' (review)."""
+    from pwlsim.cli import _analytic_over, _analytic_text
+
+    sc = load_scenario()
+    eta, win = _analytic_over(sc, "highway", "conventional", 0.5)
+    assert eta is None and "shorter than one interval of the schedule" in _analytic_text(eta, win, 0.5)
+    assert _analytic_text(0.9386, [0.0, 20.0], 20.5) == "93.86 % analytic tier over [0, 20] s of the schedule (the run: 20.5 s)"

@@ -350,13 +350,23 @@ def _analytic_over(sc, cycle, system, t_end):
     if t_end < cyc.t[-1]:
         keep = cyc.t <= t_end + 1e-9
         if keep.sum() < 2:  # (less than one of the schedule's intervals)
-            return None, [float(cyc.t[0]), float(t_end)]
+            return None, [float(cyc.t[0]), float(cyc.t[0])]
         cyc = DriveCycle(f"{cyc.name} [0, {t_end:g} s]", cyc.t[keep], cyc.v[keep])
     try:
         eta = run_cycle(sc, cyc).efficiency(system)["eta"]
     except ScenarioError:  # (a window that never moves, or brakes more than it drives)
         eta = None
     return eta, [float(cyc.t[0]), float(cyc.t[-1])]
+
+
+def _analytic_text(eta, window, t_end):
+    """The analytic tier's part of cycle-switching's line."""
+    if window[1] <= window[0]:
+        return "no analytic tier: the run is shorter than one interval of the schedule"
+    span = f"[{window[0]:g}, {window[1]:g}] s of the schedule" + (f" (the run: {t_end:g} s)" if window[1] != t_end else "")
+    if eta is None:
+        return f"no analytic tier over {span} (eq. 19 is undefined there: no distance, or more braking than driving)"
+    return f"{100 * eta:.2f} % analytic tier over {span}"
 
 
 def _cmd_cycle_switching(a):
@@ -377,9 +387,7 @@ def _cmd_cycle_switching(a):
     else:
         print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
-              + (f"{100 * res['eta_analytic_tier']:.2f} % analytic tier over the same "
-                 f"{res['analytic_tier_window_s'][1]:.0f} s" if res["eta_analytic_tier"] is not None
-                 else "no analytic tier over this window (eq. 19 undefined there)"))
+              + _analytic_text(res["eta_analytic_tier"], res["analytic_tier_window_s"], res["t_end_s"]))
     return 0
 
 

@@ -773,3 +773,28 @@ def test_x0_of_number_objects_is_accepted():
     ref = simulate(c, 1e-5, 1e-6, x0=[1.0]).final_state
     for x0 in (np.array([1.0], dtype=object), [Fraction(1)], np.array([1]), [np.float32(1.0)]):
         np.testing.assert_array_equal(simulate(c, 1e-5, 1e-6, x0=x0).final_state, ref)
+
+
+def _clamped_tank_amplitude(dt_over_T):
+    """An L-C tank (9.49 V peak) clamped by a diode + 10 Ohm to 8 V: the clamp drains it
+    until its peak is at most 8 V. Returns the ringing amplitude after 40 periods."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
+
+    L, C = 1e-3, 1e-6
+    T = 2 * np.pi * np.sqrt(L * C)
+    c = Circuit("tank").add(Inductor("L1", "t", "0", L=L)).add(Capacitor("C1", "t", "0", C=C))
+    c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=10.0)).add(VoltageSource("Vcl", "c", "0", value=8.0))
+    r = simulate(c, t_end=40 * T, dt=dt_over_T * T, probes=["V(t)", "I(L1)"], x0=[-0.3, 0.0])
+    E = 0.5 * L * r["I(L1)"][-1] ** 2 + 0.5 * C * r["V(t)"][-1] ** 2
+    return np.sqrt(2 * E / C)
+
+
+def test_a_clamp_conducting_briefly_is_found_at_a_fine_step():
+    assert _clamped_tank_amplitude(0.01) < 8.01
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation (session 22 review): a device conduction that starts and "
+                   "ends inside one sub-step is not seen (devices are checked at sub-step ends); here dt = T_res/2 "
+                   "and the tank rings at 9.49 V for ever, silently")
+def test_a_clamp_conducting_inside_one_step_is_found():
+    assert _clamped_tank_amplitude(0.5) < 8.01

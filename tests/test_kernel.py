@@ -775,26 +775,119 @@ def test_x0_of_number_objects_is_accepted():
         np.testing.assert_array_equal(simulate(c, 1e-5, 1e-6, x0=x0).final_state, ref)
 
 
-def _clamped_tank_amplitude(dt_over_T):
-    """An L-C tank (9.49 V peak) clamped by a diode + 10 Ohm to 8 V: the clamp drains it
-    until its peak is at most 8 V. Returns the ringing amplitude after 40 periods."""
+_TANK_L, _TANK_C, _TANK_R, _TANK_V = 1e-3, 1e-6, 10.0, 8.0
+_TANK_T = 2 * np.pi * np.sqrt(_TANK_L * _TANK_C)
+
+
+def _clamped_tank(dt_over_T, n_periods=40):
+    """An L-C tank (9.49 V peak) clamped by an ideal diode + 10 Ohm to 8 V: each peak above
+    8 V drains it a little, ever more briefly. Returns (ringing amplitude at the end, the
+    diode's event times)."""
     from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
 
-    L, C = 1e-3, 1e-6
-    T = 2 * np.pi * np.sqrt(L * C)
+    L, C, T = _TANK_L, _TANK_C, _TANK_T
     c = Circuit("tank").add(Inductor("L1", "t", "0", L=L)).add(Capacitor("C1", "t", "0", C=C))
-    c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=10.0)).add(VoltageSource("Vcl", "c", "0", value=8.0))
-    r = simulate(c, t_end=40 * T, dt=dt_over_T * T, probes=["V(t)", "I(L1)"], x0=[-0.3, 0.0])
+    c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=_TANK_R))
+    c.add(VoltageSource("Vcl", "c", "0", value=_TANK_V))
+    r = simulate(c, t_end=n_periods * T, dt=dt_over_T * T, probes=["V(t)", "I(L1)"], x0=[-0.3, 0.0],
+                 settings={"integrals": False})
     E = 0.5 * L * r["I(L1)"][-1] ** 2 + 0.5 * C * r["V(t)"][-1] ** 2
-    return np.sqrt(2 * E / C)
+    return np.sqrt(2 * E / C), r.events[:, 0]
 
 
-def test_a_clamp_conducting_briefly_is_found_at_a_fine_step():
-    assert _clamped_tank_amplitude(0.01) < 8.01
+def _clamped_tank_reference(n_periods=40):
+    """The same tank solved piece by piece, not by pwlsim: the off-state L-C sinusoid in
+    closed form (turn-on where it reaches 8 V), the on-state by the matrix exponential of
+    its 2x2 system (turn-off where the diode current returns to zero, bracketed on a fine
+    grid and solved by brentq). Returns (amplitude at the end, event times)."""
+    from scipy.linalg import expm
+    from scipy.optimize import brentq
+
+    L, C, R, V, T = _TANK_L, _TANK_C, _TANK_R, _TANK_V, _TANK_T
+    w, Z = 1.0 / np.sqrt(L * C), np.sqrt(L / C)
+    Ma = np.zeros((3, 3))  # on: d/dt [i, v, 1] (i through L1 from t to 0)
+    Ma[0, 1] = 1.0 / L
+    Ma[1, 0], Ma[1, 1], Ma[1, 2] = -1.0 / C, -1.0 / (R * C), V / (R * C)
+
+    def on(y, s):
+        return (expm(Ma * s) @ np.array([y[0], y[1], 1.0]))[:2]
+
+    def off(y, s):
+        i, v = y
+        return np.array([i * np.cos(w * s) + v / Z * np.sin(w * s), v * np.cos(w * s) - Z * i * np.sin(w * s)])
+
+    t_end, t, y, events = n_periods * T, 0.0, np.array([-0.3, 0.0]), []
+    while True:
+        A = np.hypot(y[1], Z * y[0])
+        theta = np.arctan2(Z * y[0], y[1])  # v(s) = A cos(w s + theta)
+        if A <= V:
+            y = off(y, t_end - t)
+            break
+        ts = t + ((-np.arccos(V / A) - theta) % (2 * np.pi)) / w  # v = 8 V, rising
+        if ts >= t_end:
+            y = off(y, t_end - t)
+            break
+        y, t = off(y, ts - t), ts
+        y[1] = V
+        events.append(t)
+        grid = np.linspace(0.0, T / 2, 1001)[1:]
+        k = next(k for k, s in enumerate(grid) if on(y, s)[1] < V)
+        s_off = brentq(lambda s: on(y, s)[1] - V, grid[k - 1] if k else 1e-15, grid[k], xtol=1e-20)
+        if t + s_off >= t_end:
+            y = on(y, t_end - t)
+            break
+        y, t = on(y, s_off), t + s_off
+        events.append(t)
+    return np.hypot(y[1], Z * y[0]), np.array(events)
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation (session 22 review): a device conduction that starts and "
-                   "ends inside one sub-step is not seen (devices are checked at sub-step ends); here dt = T_res/2 "
-                   "and the tank rings at 9.49 V for ever, silently")
-def test_a_clamp_conducting_inside_one_step_is_found():
-    assert _clamped_tank_amplitude(0.5) < 8.01
+@pytest.fixture(scope="module")
+def tank_reference():
+    return _clamped_tank_reference()
+
+
+@pytest.mark.parametrize("dt_over_T", [0.01, 0.1, 0.25, 0.3, 0.37, 0.5])
+def test_a_clamp_conducting_inside_one_sub_step_is_found(tank_reference, dt_over_T):
+    """Diode conductions shorter than a sub-step (the last ones last 0.4 % of a period) are
+    found at every step up to 0.37 of the period (and at 0.5 here, where the midpoint
+    meets the peaks): the events and the end amplitude are those of the piecewise exact
+    reference (session 22's review: at 0.01 T the end-of-sub-step check found 34 of the 80
+    events and left 8.0028 V, at 0.5 T none and 9.49 V)."""
+    A_ref, ev_ref = tank_reference
+    assert len(ev_ref) == 80 and 8.0 < A_ref < 8.001  # the reference itself: 40 clamps
+    A, ev = _clamped_tank(dt_over_T)
+    assert len(ev) == len(ev_ref)
+    np.testing.assert_allclose(ev, ev_ref, rtol=0, atol=1e-9 * _TANK_T)
+    assert abs(A - A_ref) < 1e-9 * A_ref
+
+
+def _boost_with_c_oss(dt):
+    """A 24 V boost at 50 kHz, duty 0.4, in discontinuous conduction at 100 Ohm, with 1 nF
+    of C_oss across its switch (R_on = R_D = 50 mOhm): after the inductor current ends,
+    L-C_oss rings at 1.1 MHz and the ringing's first peaks re-open the diode for about a
+    nanosecond each (its R_D C_oss = 50 ps). Returns (V(out) at 4 ms, events)."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, Transistor, VoltageSource
+    from pwlsim.control import PWM
+
+    c = Circuit("boost_coss").add(VoltageSource("Vin", "in", "0", value=24.0))
+    c.add(Inductor("L1", "in", "sw", L=20e-6)).add(Transistor("S1", "sw", "0", gate="g", antiparallel=False, R_on=0.05))
+    c.add(Capacitor("Coss", "sw", "0", C=1e-9)).add(Diode("D1", "sw", "out", R_on=0.05))
+    c.add(Capacitor("C1", "out", "0", C=47e-6)).add(Resistor("RL", "out", "0", R=100.0))
+    r = simulate(c, t_end=4e-3, dt=dt, controls=[PWM("g", 50e3, 0.4)], probes=["V(out)"],
+                 settings={"integrals": False})
+    return r["V(out)"][-1], r.events
+
+
+def test_brief_diode_reconductions_of_a_ringing_switch_node_are_found():
+    """The diode's nanosecond re-conductions (a device that turns on with no current yet and
+    whose conduction ends inside the next sub-step) are found at every step below 0.37 of
+    the ringing period (0.89 us): the same events and V(out) to 1e-9 at 0.3 us ... 10 ns
+    (before session 23: 'diode chatter' at every one of these steps)."""
+    v_ref, ev_ref = _boost_with_c_oss(1e-8)
+    assert 75.0 < v_ref < 85.0
+    for dt in (3e-7, 1e-7):
+        v, ev = _boost_with_c_oss(dt)
+        assert ev.shape == ev_ref.shape
+        np.testing.assert_array_equal(ev[:, 2], ev_ref[:, 2])  # the event kinds, in order
+        np.testing.assert_allclose(ev[:, 0], ev_ref[:, 0], rtol=0, atol=1e-12)
+        assert abs(v - v_ref) < 1e-9 * v_ref

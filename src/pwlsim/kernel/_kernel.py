@@ -14,11 +14,17 @@ Per fixed step ``[t_k, t_k + h]``:
    (:mod:`~pwlsim.kernel._propagate`); a full fixed step uses the configuration's
    precomputed half-step matrices (``f_*``, built lazily in the kernel, valid for
    one h and one set of group frequencies).
-2. Diode-like devices are checked at the end of the sub-step: a conducting one
-   whose current fell below zero, or a blocking one whose voltage rose above its
-   threshold, crossed inside the sub-step. The earliest crossing is located by
-   a safeguarded Newton iteration on the exact solution (Illinois fallback), the
-   state re-propagated to it, and the device flipped there.
+2. Diode-like devices are checked at the end and the midpoint of the sub-step: a
+   conducting one whose current fell below zero, or a blocking one whose voltage
+   rose above its threshold, crossed inside the sub-step. Where it is fine at both
+   but the parabola through its values at the start, midpoint and end dips towards
+   zero, the minimum of the exact solution is searched (:func:`_dip`): a conduction
+   that starts and ends inside one sub-step. A device at its threshold at the start
+   (just turned on, no current yet) whose quantity rises first crosses after its
+   maximum, not at once. The earliest crossing is located by a safeguarded Newton
+   iteration on the exact solution (Illinois fallback), the state re-propagated to
+   it, and the device flipped there. (Found for a quantity with one turning point in
+   the sub-step: ringing periods above ~2.7 sub-steps; tests/test_kernel.py.)
 3. At every discrete instant the consistency iteration resolves which devices
    conduct (bounded; chattering is an error naming the devices), every change
    of a device's state is recorded as an event, and the state is projected onto
@@ -31,7 +37,8 @@ Fast paths (``fast = 1``; ``fast = 0`` is the general path everywhere, the
 reference of the tests): per configuration only the devices whose checked
 quantity can change between discrete instants are watched (``c_w``), only the
 integral channels that can be nonzero are accumulated (``c_ia``), Simpson's start
-values are the last sub-step's end values, the complementarity check evaluates
+values are the last sub-step's end values (and so are the start values of the crossing
+check's dip test, or the complementarity check's ``Q``), the complementarity check evaluates
 every device's checked quantity at once from rows packed over the configuration's
 nonzero columns (``c_KC``; the same values as the sparse rows), a configuration with a real
 eigen-decomposition (``c_real``) propagates in real arithmetic (bit-identical to the general
@@ -201,6 +208,29 @@ def _row(sn, si, sv, ci, r, x, u):
     return acc
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def _row2(sn, si, sv, ci, r, xa, ua, xb, ub):
+    """The row of :func:`_row` at two points at once (one pass over its terms; each sum
+    in _row's order: the same values)."""
+    acc_a = 0.0
+    acc_b = 0.0
+    c = np.uint64(ci)
+    rr = np.uint64(r)
+    nx = sn[c, rr, 0]
+    for a in range(nx):
+        k = np.uint64(si[c, rr, a])
+        v = sv[c, rr, a]
+        acc_a += v * xa[k]
+        acc_b += v * xb[k]
+    for q in range(sn[c, rr, 1]):
+        a = np.uint64(nx + q)
+        k = np.uint64(si[c, rr, a])
+        v = sv[c, rr, a]
+        acc_a += v * ua[k]
+        acc_b += v * ub[k]
+    return acc_a, acc_b
+
+
 @njit(cache=True, _nrt=False)
 def _y_probes(sn, si, sv, ci, nrec, x, u, y):
     """The probe rows (the first nrec outputs: the blocks' measurements)."""
@@ -264,6 +294,118 @@ def _substep(lam, V, Vinv, W, x, U, in_group, omega, tau, E, G, R, wu, work_c, U
     _rotate(U, in_group, R, Uh, um)
     for k in range(U.shape[0]):
         u1[k] = (Uh[k] * R[np.uint64(in_group[k])]).real
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off, sgn):
+    """A checked row at s in a sub-step, from its modal form: (f, df/ds, the size of f's terms).
+
+    y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi] + sum_k D_rk Re(U_k e^{j w_k s}),
+    f = sgn (y - off); E2 = V^-1 x, work_c = C_r V, wu = V^-1 B U by frequency group (the
+    derivative comes with it: dz_i/ds = lam_i z_i + sum_g wu_gi e^{j w_g s}). R2 is scratch.
+    """
+    for g in range(ngrp):
+        w = omega[g]
+        R2[g] = cis(w * s) if w != 0.0 else 1.0 + 0.0j
+    fs = -off
+    dfs = 0.0
+    fscale = abs(off)  # size of the terms: the rounding floor of f
+    for i in range(n):
+        li = c_lam[cu, i]
+        real = li.imag == 0.0
+        if real:
+            er = np.exp(li.real * s)
+            e = complex(er, 0.0)
+        else:
+            er = 0.0
+            e = np.exp(rmul(s, li))
+        a = cmul(e, E2[i])
+        da = 0.0j
+        for g in range(ngrp):
+            wgi = wu[g, i]
+            if wgi == 0.0:
+                continue
+            w = omega[g]
+            if w == 0.0 and real:
+                zr = -li.real * s
+                if zr == 0.0:
+                    gg = complex(s, 0.0)
+                elif abs(zr) < 0.5:
+                    gg = complex(s * er * phi1_real(zr), 0.0)
+                else:
+                    gg = complex((1.0 - er) / (-li.real), 0.0)
+            else:
+                z = complex(-li.real * s, (w - li.imag) * s)
+                if z.real * z.real + z.imag * z.imag < 0.25:
+                    gg = rmul(s, cmul(e, phi1_horner(z)))
+                else:
+                    gg = cdiv(R2[g] - e, complex(-li.real, w - li.imag))
+            a += cmul(gg, wgi)
+            da += cmul(wgi, R2[g])
+        da += cmul(li, a)
+        cr = work_c[i]
+        fs += cr.real * a.real - cr.imag * a.imag
+        dfs += cr.real * da.real - cr.imag * da.imag
+        fscale += (abs(cr.real) + abs(cr.imag)) * (abs(a.real) + abs(a.imag))
+    for qq in range(nu):
+        qu = np.uint64(nx + qq)
+        ku = np.uint64(c_si[cu, rw, qu])
+        gk = np.uint64(in_group[ku])
+        rg = R2[gk]
+        svq = c_sv[cu, rw, qu]
+        fs += svq * (U[ku].real * rg.real - U[ku].imag * rg.imag)
+        fscale += abs(svq) * (abs(U[ku].real) + abs(U[ku].imag))
+        # d/ds Re(U e^{j w s}) = -w Im(U e^{j w s})
+        dfs -= svq * omega[gk] * (U[ku].real * rg.imag + U[ku].imag * rg.real)
+    if sgn < 0.0:
+        fs = -fs
+        dfs = -dfs
+    return fs, dfs, fscale
+
+
+@njit(cache=True, _nrt=False, inline="never")
+def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U,
+         off, sgn):
+    """An instant in (0, tau) where the checked f (fine at 0, tau/2 and tau) is below -tol.
+
+    Called where the parabola through f(0), f(tau/2), f(tau) has its minimum near the
+    sub-step and near zero. The minimum of f itself is searched from the parabola's:
+    secant steps on df/ds = 0, kept inside the bracket of df/ds's sign change (bisection
+    otherwise). Returns (s, f(s)) at the first probe with f(s) < -tol, or (-1, 0) where the
+    minimum is found fine. Exact for an f with one turning point in the sub-step; with
+    several (a ringing period below twice the sub-step) a dip can still be missed.
+    """
+    b = f1 - f0
+    c2 = f0 - 2.0 * fm + f1
+    s = min(max(tau * (0.5 - b / (4.0 * c2)), 0.0), tau)
+    lo = 0.0
+    hi = tau
+    sp = -1.0
+    dp = 0.0
+    for _ in range(40):
+        fs, dfs, _sc = _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                in_group, U, off, sgn)
+        if fs < -tol:
+            return s, fs
+        if dfs < 0.0:
+            lo = s
+        elif dfs > 0.0:
+            hi = s
+        else:
+            break
+        if hi - lo <= 1e-9 * tau:
+            break
+        s_n = 0.5 * (lo + hi)
+        if sp >= 0.0 and dfs != dp:
+            s_sec = s - dfs * (s - sp) / (dfs - dp)
+            if lo < s_sec < hi:
+                s_n = s_sec
+        if abs(s_n - s) <= 1e-9 * tau:
+            break
+        sp = s
+        dp = dfs
+        s = s_n
+    return -1.0, 0.0
 
 
 @njit(cache=True, _nrt=False, inline="never")
@@ -420,6 +562,9 @@ def run_kernel(
     G2 = wg[1, :n, :ngrp]
     wu = wg[2, :ngrp, :n]
     seen = wi[0:max_iter + 1]
+    # Q holds every checked quantity at the present instant (fast path): set by the
+    # consistency check and by each sub-step's end, cleared where neither holds
+    q_start = False
     for k in range(m):
         in_u[k] = np.exp(1j * (in_phase[k] - 0.5 * np.pi)) if in_kind[k] == 2 or in_kind[k] == 4 else 0.0
         if in_kind[k] == 2:
@@ -686,6 +831,7 @@ def run_kernel(
                     return ST_ERR_SHORT
                 ist[I_ERR_MASK] = mask
                 return ST_ERR_CHATTER
+            q_start = q_ok
             # record events: devices whose state changed
             mb = ist[I_MASK_BEFORE]
             changed = mb ^ mask
@@ -919,6 +1065,7 @@ def run_kernel(
                 # may need the new gate).
                 if _gates_only_quiet(c_flags, dev_kind, dev_gate, dev_vf, c_sn, c_si, c_sv, ci, row_dev_v, mask,
                                      touched, gate, x, u0, v_tol):
+                    q_start = False  # (Q has no end value of a device that was not allowed)
                     continue
             ist[I_MASK_BEFORE] = ist[I_MASK]
             ist[I_MASK] = mask
@@ -1102,71 +1249,125 @@ def run_kernel(
             du = np.uint64(d)
             if dev_kind[du] == DEV_SW:
                 continue
+            # the checked quantity f, signed "positive = fine": a conducting device's
+            # current, an allowed blocking device's V_f - v; a transition where f < -tol
             if (mask >> d) & 1:
-                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x1, u1)
-                if f1 < -i_tol:
-                    f0 = _row(c_sn, c_si, c_sv, ci, row_dev_i + d, x, u0)
-                    row = row_dev_i + d
-                    off = 0.0
-                    is_v = False
-                else:
-                    continue
+                row = row_dev_i + d
+                off = 0.0
+                is_v = False
+                tol = i_tol
             elif _device_allowed(dev_kind, dev_gate, gate, d):
-                f1 = _row(c_sn, c_si, c_sv, ci, row_dev_v + d, x1, u1) - dev_vf[du]
-                if f1 > v_tol:
-                    # solve on -(v - V_f) so the sign convention is "positive = fine"
-                    f0 = -(_row(c_sn, c_si, c_sv, ci, row_dev_v + d, x, u0) - dev_vf[du])
-                    f1 = -f1
-                    row = row_dev_v + d
-                    off = dev_vf[du]
-                    is_v = True
-                else:
-                    continue
+                row = row_dev_v + d
+                off = dev_vf[du]
+                is_v = True
+                tol = v_tol
             else:
                 continue
+            f1, fm = _row2(c_sn, c_si, c_sv, ci, row, x1, u1, xm, um)
+            # the start's value: the last sub-step's end value or the consistency check's
+            # (Q, fast path; equal up to the rounding of the inputs' phase, which only the
+            # dip test below reads: the root search takes the exact one)
+            f0_exact = not q_start
+            f0 = _row(c_sn, c_si, c_sv, ci, row, x, u0) if f0_exact else Q[du]
+            if fast == 1:
+                Q[du] = f1
+            if is_v:
+                # (V_f - v is -(v - V_f) exactly)
+                f1, fm, f0 = off - f1, off - fm, off - f0
+            hi = tau
+            dip = False
+            if f1 < -tol:
+                fhi = f1
+            else:
+                # fine at the end: also at the midpoint (the state the half steps pass)?
+                if fm < -tol:
+                    hi = 0.5 * tau
+                    fhi = fm
+                else:
+                    # and where the parabola through f(0), f(tau/2), f(tau) has its minimum
+                    # inside [-tau/2, 3 tau/2] and within a quarter of f's variation over the
+                    # sub-step from zero (or below it), f's own minimum in [0, tau] is searched
+                    # (_dip): a conduction that starts and ends inside the sub-step. (Over
+                    # sinusoids that reach -tol in [0, tau] but not at 0, tau/2 or tau, this
+                    # selects all where tau is below 0.37 of their period, ringing included.)
+                    b = f1 - f0
+                    c2 = f0 - 2.0 * fm + f1
+                    if not (c2 > 0.0 and abs(b) <= 4.0 * c2):
+                        continue
+                    var = max(f0, fm, f1) - min(f0, fm, f1)
+                    if var <= tol or fm - b * b / (8.0 * c2) >= 0.25 * var:
+                        continue
+                    dip = True
+            if not f0_exact:
+                f0 = _row(c_sn, c_si, c_sv, ci, row, x, u0)
+                if is_v:
+                    f0 = off - f0
             sgn = 1.0 if (mask >> d) & 1 else -1.0
-            # Illinois root finding of f(s) on [0, tau]: f(0) >= 0 > f(tau)
-            lo, hi, flo, fhi = 0.0, tau, f0, f1
+            # root finding of f(s) on [lo, hi] (0 and tau, or a nearer hi): f(lo) >= 0 > f(hi)
+            lo, flo = 0.0, f0
+            if not have_wu:
+                for g in range(ngrp):
+                    for i in range(n):
+                        wu[g, i] = 0.0
+                for k in range(m):
+                    uk = U[k]
+                    if uk == 0.0:
+                        continue
+                    gk = np.uint64(in_group[k])
+                    for i in range(n):
+                        wu[gk, i] += c_W[cu, i, k] * uk
+                have_wu = True
+            # the checked row in modal form (_modal_f): E2 = V^-1 x, work_c = C_r V
+            rw = np.uint64(row)
+            nx = c_sn[cu, rw, 0]
+            nu = c_sn[cu, rw, 1]
+            for i in range(n):
+                ar = 0.0
+                ai = 0.0
+                for j in range(n):
+                    vij = c_Vinv[cu, i, j]
+                    ar += vij.real * x[j]
+                    ai += vij.imag * x[j]
+                E2[i] = complex(ar, ai)
+                b = 0.0j
+                for q in range(nx):
+                    b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
+                work_c[i] = b
+            if dip:
+                s_neg, f_neg = _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv,
+                                    rw, nx, nu, in_group, U, off, sgn)
+                if s_neg < 0.0:
+                    continue
+                hi, fhi = s_neg, f_neg
+            if flo <= tol:
+                # at the threshold (within tol): the crossing is now, unless f rises first
+                # (a device that has just turned on and carries no current yet, or blocks
+                # at V_f): then it is the one after f's maximum, bracketed from an instant
+                # where f > tol (the largest of tau/2, tau/4, ... that has one; nearer zero
+                # the root search would take the start's small f for a root)
+                fz, dfz, _sc = _modal_f(0.0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                        in_group, U, off, sgn)
+                if dfz > 0.0:
+                    sk = hi
+                    for _ in range(40):
+                        sk *= 0.5
+                        fk, _dk, _sc = _modal_f(sk, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx,
+                                                nu, in_group, U, off, sgn)
+                        if fk > tol:
+                            lo, flo = sk, fk
+                            break
             if flo <= 0.0:
                 sroot = 0.0
-            else:
-                if not have_wu:
-                    for g in range(ngrp):
-                        for i in range(n):
-                            wu[g, i] = 0.0
-                    for k in range(m):
-                        uk = U[k]
-                        if uk == 0.0:
-                            continue
-                        gk = np.uint64(in_group[k])
-                        for i in range(n):
-                            wu[gk, i] += c_W[cu, i, k] * uk
-                    have_wu = True
-                # the checked row in modal form, written out (no helper calls in the
-                # loop): y(s) = Re sum_i (C_r V)_i [e^{lam_i s} (V^-1 x)_i + sum_g g_ig(s) wu_gi]
-                #               + sum_k D_rk Re(U_k e^{j w_k s})
-                rw = np.uint64(row)
-                nx = c_sn[cu, rw, 0]
-                nu = c_sn[cu, rw, 1]
-                for i in range(n):
-                    ar = 0.0
-                    ai = 0.0
-                    for j in range(n):
-                        vij = c_Vinv[cu, i, j]
-                        ar += vij.real * x[j]
-                        ai += vij.imag * x[j]
-                    E2[i] = complex(ar, ai)
-                    b = 0.0j
-                    for q in range(nx):
-                        b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
-                    work_c[i] = b
+            if flo > 0.0 and lo >= t_cross:
+                sroot = tau  # crosses after the earlier crossing, if at all
+            elif flo > 0.0:
                 # safeguarded Newton on the bracket [lo, hi] (the derivative comes with
                 # the modal form: dz_i/ds = lam_i z_i + sum_g wu_gi e^{j w_g s}), regula
                 # falsi with the Illinois modification where Newton leaves the bracket.
                 # With an earlier crossing already found, f is probed there first: a
                 # device still fine at that instant cannot be the first to cross.
                 ftol = 1e-3 * (v_tol if is_v else i_tol)
-                probe = t_cross < tau
+                probe = t_cross < hi
                 skipped = False
                 s = t_cross if probe else lo - flo * (hi - lo) / (fhi - flo)
                 by_f = False
@@ -1174,62 +1375,8 @@ def run_kernel(
                 for _ in range(60):
                     if not (lo < s < hi) and not probe:
                         s = 0.5 * (lo + hi)
-                    for g in range(ngrp):
-                        w = omega[g]
-                        R2[g] = cis(w * s) if w != 0.0 else 1.0 + 0.0j
-                    fs = -off
-                    dfs = 0.0
-                    fscale = abs(off)  # size of the terms: the rounding floor of f
-                    for i in range(n):
-                        li = c_lam[cu, i]
-                        real = li.imag == 0.0
-                        if real:
-                            er = np.exp(li.real * s)
-                            e = complex(er, 0.0)
-                        else:
-                            er = 0.0
-                            e = np.exp(rmul(s, li))
-                        a = cmul(e, E2[i])
-                        da = 0.0j
-                        for g in range(ngrp):
-                            wgi = wu[g, i]
-                            if wgi == 0.0:
-                                continue
-                            w = omega[g]
-                            if w == 0.0 and real:
-                                zr = -li.real * s
-                                if zr == 0.0:
-                                    gg = complex(s, 0.0)
-                                elif abs(zr) < 0.5:
-                                    gg = complex(s * er * phi1_real(zr), 0.0)
-                                else:
-                                    gg = complex((1.0 - er) / (-li.real), 0.0)
-                            else:
-                                z = complex(-li.real * s, (w - li.imag) * s)
-                                if z.real * z.real + z.imag * z.imag < 0.25:
-                                    gg = rmul(s, cmul(e, phi1_horner(z)))
-                                else:
-                                    gg = cdiv(R2[g] - e, complex(-li.real, w - li.imag))
-                            a += cmul(gg, wgi)
-                            da += cmul(wgi, R2[g])
-                        da += cmul(li, a)
-                        cr = work_c[i]
-                        fs += cr.real * a.real - cr.imag * a.imag
-                        dfs += cr.real * da.real - cr.imag * da.imag
-                        fscale += (abs(cr.real) + abs(cr.imag)) * (abs(a.real) + abs(a.imag))
-                    for qq in range(nu):
-                        qu = np.uint64(nx + qq)
-                        ku = np.uint64(c_si[cu, rw, qu])
-                        gk = np.uint64(in_group[ku])
-                        rg = R2[gk]
-                        svq = c_sv[cu, rw, qu]
-                        fs += svq * (U[ku].real * rg.real - U[ku].imag * rg.imag)
-                        fscale += abs(svq) * (abs(U[ku].real) + abs(U[ku].imag))
-                        # d/ds Re(U e^{j w s}) = -w Im(U e^{j w s})
-                        dfs -= svq * omega[gk] * (U[ku].real * rg.imag + U[ku].imag * rg.real)
-                    if sgn < 0.0:
-                        fs = -fs
-                        dfs = -dfs
+                    fs, dfs, fscale = _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                               in_group, U, off, sgn)
                     if probe:
                         probe = False
                         if fs > 0.0:
@@ -1317,6 +1464,8 @@ def run_kernel(
         if cross_con < 0 and cross_dev >= 0:
             flip = 1 << cross_dev
         crossed = cross_dev >= 0 or cross_con >= 0
+        # Q holds the end values (the next start's) unless the sub-step is cut short
+        q_start = fast == 1 and not crossed
         if crossed:
             ist[I_NROOT] += 1
             if t_cross <= 0.0:

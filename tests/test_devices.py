@@ -202,6 +202,41 @@ def test_table_from_scalar_reproduces_scalar():
     assert t.E_cond_T(2.0, 5.0) == pytest.approx(d.E_cond_T(2.0, 5.0), rel=1e-12)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_operating_points_are_refused_by_name(bad):
+    """A NaN or infinite current, voltage, integral or temperature raises, naming the model
+    and the argument (before: ScalarDevice.E_on(nan, v) returned NaN, a silent NaN loss)."""
+    d = _dev()
+    t = _grid_table_from(d, np.array([0.0, 150.0, 450.0]), np.array([200.0, 600.0]))
+    ok = np.array([10.0, 20.0])
+    for model, own in ((d, "ScalarDevice 'TEST'"), (t, "table")):
+        for meth in ("E_on", "E_off", "E_rr"):
+            f = getattr(model, meth)
+            with pytest.raises(ParameterError, match=rf"{own}.*: i must be finite, got {bad} at index \(1,\)"):
+                f(np.array([10.0, bad]), ok)
+            with pytest.raises(ParameterError, match=rf"{own}.*: v must be finite"):
+                f(ok, bad)
+            with pytest.raises(ParameterError, match=rf"{own}.*: i must be a real number"):
+                f("ten", ok)
+        for meth in ("v_T", "v_D"):
+            with pytest.raises(ParameterError, match=rf"{own}.*: i must be finite"):
+                getattr(model, meth)(bad)
+    for model, own in ((d, "ScalarDevice 'TEST'"), (t, "TableDevice")):
+        for meth in ("E_cond_T", "E_cond_D"):
+            with pytest.raises(ParameterError, match=rf"{own}.*: int_i must be finite"):
+                getattr(model, meth)(bad, 1.0)
+            with pytest.raises(ParameterError, match=rf"{own}.*: int_i2 must be finite"):
+                getattr(model, meth)(1.0, [1.0, bad])
+    tab = EnergyTable([0.0, 100.0], [300.0], np.ones((2, 1, 2)), T=[25.0, 125.0], name="tT")
+    with pytest.raises(ParameterError, match="table tT: T_j must be finite"):
+        tab(100.0, 300.0, bad)
+    ons = OnStateTable([0.0, 100.0], [[0.0, 0.0], [1.5, 1.8]], T=[25.0, 125.0], name="vT")
+    with pytest.raises(ParameterError, match="table vT: T_j must be finite"):
+        ons(50.0, bad)
+    # finite input is unchanged: 0-d in, 0-d out, negative clamped to zero
+    assert d.E_on(-5.0, 300.0) == 0.0 and np.ndim(t.E_on(100.0, 300.0)) == 0
+
+
 def test_table_extrapolation_rule_on_nonlinear_data():
     # E(i) = i^2 at i = 0,1,2 (v = 100 V): linear extrapolation from the last two points
     tab = EnergyTable([0.0, 1.0, 2.0], [100.0, 200.0], [[0.0, 0.0], [1.0, 3.0], [4.0, 12.0]], name="x")

@@ -8,6 +8,8 @@ Conventions (shared by :class:`~pwlsim.devices.ScalarDevice`,
   thermal descriptions.
 * Currents and voltages are magnitudes. Negative inputs are clamped to 0
   before evaluation, so a loss energy is never negative.
+* A NaN, infinite or non-numeric input raises :class:`~pwlsim.ParameterError`
+  naming the model (or table) and the argument: a loss is never NaN.
 * All methods are vectorised: ``i``, ``v`` and ``T_j`` broadcast against each
   other with numpy rules; a 0-d input gives a 0-d ``numpy.float64``.
 * Switching events follow the PLECS convention: ``E_on`` of the transistor at
@@ -34,7 +36,24 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from .._errors import ParameterError
+
 __all__ = ["LossModel"]
+
+
+def operating_point(owner: str, arg: str, x) -> np.ndarray:
+    """``x`` as a float array, or :class:`~pwlsim.ParameterError` naming ``owner`` and
+    ``arg`` where it is not numeric or holds a NaN or an infinity."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{owner}: {arg} must be a real number or array, got {x!r}") from None
+    ok = np.isfinite(a)
+    if not ok.all():
+        k = int(np.argmin(ok.ravel()))
+        at = f" at index {tuple(int(j) for j in np.unravel_index(k, a.shape))}" if a.ndim else ""
+        raise ParameterError(f"{owner}: {arg} must be finite, got {float(a.ravel()[k])}{at}")
+    return a
 
 
 @runtime_checkable

@@ -9,13 +9,14 @@ from numbers import Real
 import numpy as np
 
 from .._errors import ParameterError
+from ._protocol import operating_point
 
 __all__ = ["ScalarDevice"]
 
 
 def _mag(x) -> np.ndarray:
-    """Input as float array with negative entries clamped to 0."""
-    return np.maximum(np.asarray(x, dtype=float), 0.0)
+    """Input as float array with negative entries clamped to 0 (already checked finite)."""
+    return np.maximum(x, 0.0)
 
 
 @dataclass(frozen=True)
@@ -95,8 +96,11 @@ class ScalarDevice:
             )
 
     # -- switching energies -------------------------------------------------
+    def _op(self, arg, x):
+        return operating_point(f"ScalarDevice {self.name!r}", arg, x)
+
     def _scaled(self, E_nom, i, v):
-        return E_nom * (_mag(i) / self.I_nom) * (_mag(v) / self.V_nom)
+        return E_nom * (_mag(self._op("i", i)) / self.I_nom) * (_mag(self._op("v", v)) / self.V_nom)
 
     def E_on(self, i, v, T_j=None):
         """IGBT turn-on energy [J]: ``E_on_nom·(i/I_nom)·(v/V_nom)``; ``T_j`` ignored."""
@@ -113,11 +117,11 @@ class ScalarDevice:
     # -- conduction ---------------------------------------------------------
     def v_T(self, i, T_j=None):
         """IGBT on-state voltage [V]: ``V_ce0 + R_on·i`` (``i`` clamped at 0)."""
-        return self.V_ce0 + self.R_on * _mag(i)
+        return self.V_ce0 + self.R_on * _mag(self._op("i", i))
 
     def v_D(self, i, T_j=None):
         """Diode forward voltage [V]: ``V_D0 + R_D·i`` (``i`` clamped at 0)."""
-        return self.V_D0 + self.R_D * _mag(i)
+        return self.V_D0 + self.R_D * _mag(self._op("i", i))
 
     @property
     def linear_on_state(self) -> bool:
@@ -126,8 +130,8 @@ class ScalarDevice:
 
     def E_cond_T(self, int_i, int_i2, T_j=None):
         """IGBT conduction energy [J] = ``V_ce0·∫i dt + R_on·∫i² dt`` (inputs [A·s], [A²·s])."""
-        return self.V_ce0 * np.asarray(int_i, dtype=float) + self.R_on * np.asarray(int_i2, dtype=float)
+        return self.V_ce0 * self._op("int_i", int_i) + self.R_on * self._op("int_i2", int_i2)
 
     def E_cond_D(self, int_i, int_i2, T_j=None):
         """Diode conduction energy [J] = ``V_D0·∫i dt + R_D·∫i² dt`` (inputs [A·s], [A²·s])."""
-        return self.V_D0 * np.asarray(int_i, dtype=float) + self.R_D * np.asarray(int_i2, dtype=float)
+        return self.V_D0 * self._op("int_i", int_i) + self.R_D * self._op("int_i2", int_i2)

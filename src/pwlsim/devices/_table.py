@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import DeviceDataError, ParameterError
+from ._protocol import operating_point
 
 __all__ = ["EnergyTable", "OnStateTable", "TableDevice"]
 
@@ -167,14 +168,15 @@ class EnergyTable:
 
     def __call__(self, i, v, T_j=None) -> np.ndarray:
         """Energy [J] at current ``i`` [A], voltage ``v`` [V], temperature ``T_j`` [°C]."""
+        own = f"table {self.name}"
+        i = np.maximum(operating_point(own, "i", i), 0.0)
+        v = np.maximum(operating_point(own, "v", v), 0.0)
         if self.T is None:
-            ib, vb = np.broadcast_arrays(np.maximum(np.asarray(i, float), 0.0), np.maximum(np.asarray(v, float), 0.0))
+            ib, vb = np.broadcast_arrays(i, v)
             return _interp(self.E, [(ib, self.i, "linear"), (vb, self.v, "proportional")])
         if T_j is None:
             raise ParameterError(f"table {self.name}: T_j is required (the table has a temperature axis)")
-        ib, vb, tb = np.broadcast_arrays(
-            np.maximum(np.asarray(i, float), 0.0), np.maximum(np.asarray(v, float), 0.0), np.asarray(T_j, float)
-        )
+        ib, vb, tb = np.broadcast_arrays(i, v, operating_point(own, "T_j", T_j))
         return _interp(self.E, [(ib, self.i, "linear"), (vb, self.v, "proportional"), (tb, self.T, "clamp")])
 
 
@@ -212,12 +214,13 @@ class OnStateTable:
 
     def __call__(self, i, T_j=None) -> np.ndarray:
         """On-state voltage [V] at current ``i`` [A] and temperature ``T_j`` [°C]."""
-        ib = np.maximum(np.asarray(i, float), 0.0)
+        own = f"table {self.name}"
+        ib = np.maximum(operating_point(own, "i", i), 0.0)
         if self.T is None:
             return _interp(self.v_on, [(ib, self.i, "linear")])
         if T_j is None:
             raise ParameterError(f"table {self.name}: T_j is required (the table has a temperature axis)")
-        ib, tb = np.broadcast_arrays(ib, np.asarray(T_j, float))
+        ib, tb = np.broadcast_arrays(ib, operating_point(own, "T_j", T_j))
         return _interp(self.v_on, [(ib, self.i, "linear"), (tb, self.T, "clamp")])
 
     def affine(self, rtol: float = 1e-9, T_j=None):
@@ -330,7 +333,8 @@ class TableDevice:
                 "conduction energy cannot be computed from ∫i dt and ∫i² dt — integrate v(i)·i over samples"
             )
         V0, R = coeff
-        return V0 * np.asarray(int_i, dtype=float) + R * np.asarray(int_i2, dtype=float)
+        own = f"TableDevice {self.name!r}"
+        return V0 * operating_point(own, "int_i", int_i) + R * operating_point(own, "int_i2", int_i2)
 
     def E_cond_T(self, int_i, int_i2, T_j=None):
         """IGBT conduction energy [J] = V_0·∫i dt + R·∫i² dt at ``T_j`` [°C] (default

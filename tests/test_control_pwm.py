@@ -36,3 +36,16 @@ def test_a_phase_beyond_1e9_periods_is_refused(make, pname, far):
     with pytest.raises(ParameterError, match=rf"{pname} = .* s is more than 1e\+09 periods of .* Hz from t = 0"):
         make(far)
     make(0.9e9 / (1e3 if pname == "t0" else 1e4))  # (within the bound)
+
+
+@pytest.mark.parametrize("duty", [0.0, 0.3, 1.0])
+def test_pwm_dead_time_of_a_period_or_more_is_refused_at_any_duty(duty):
+    """Also at duty 0 and 1, where the dead time only delays the gate that is on throughout
+    (before: any dead time was accepted there)."""
+    with pytest.raises(ParameterError, match=r"PWM: dead_time \(2e-05 s\) must be shorter than"):
+        PWM("g", 50e3, duty, gate_comp="gc", dead_time=20e-6)
+    if duty in (0.0, 1.0):
+        PWM("g", 50e3, duty, gate_comp="gc", dead_time=19e-6)  # below a period: a start-up delay only
+    else:
+        with pytest.raises(ParameterError, match=r"on \(6e-06 s\) and the off \(1.4e-05 s\) intervals"):
+            PWM("g", 50e3, duty, gate_comp="gc", dead_time=6e-6)

@@ -152,9 +152,14 @@ class PWM(ControlBlock):
         _num("PWM", "duty", self.duty, 0.0, 1.0)
         _phase("PWM", "t0", self.t0, self.f_sw)
         dt = _num("PWM", "dead_time", self.dead_time, 0.0)
-        if dt > 0 and (self.duty * 1.0 / self.f_sw + dt >= 1.0 / self.f_sw or dt >= self.duty / self.f_sw):
-            if 0.0 < self.duty < 1.0:
-                raise ParameterError("PWM: dead_time must be shorter than both the on and off intervals")
+        T = 1.0 / self.f_sw
+        if 0.0 < self.duty < 1.0 and (self.duty * T + dt >= T or dt >= self.duty * T):
+            raise ParameterError(f"PWM: dead_time ({dt:g} s) must be shorter than both the on ({self.duty * T:g} s) "
+                                 f"and the off ({(1.0 - self.duty) * T:g} s) intervals")
+        if dt >= T:
+            # (at duty 0 or 1 the dead time only delays the gate that is on throughout; a
+            # delay of a period or more is not a dead time)
+            raise ParameterError(f"PWM: dead_time ({dt:g} s) must be shorter than the period 1/f_sw ({T:g} s)")
         if not isinstance(self.gate, str) or not self.gate:
             raise ParameterError(f"PWM: gate must be a gate name, got {self.gate!r}")
         if self.gate_comp is None:  # (None: no complementary gate, as "")

@@ -97,8 +97,9 @@ def test_file_errors(tmp_path):
     other = tmp_path / "other.h5"
     with h5py.File(other, "w") as f:
         f["x"] = 1
-    with pytest.raises(ResultFileError, match="not a pwlsim result file"):
+    with pytest.raises(ResultFileError) as exc:
         load_result(other)
+    assert str(exc.value) == f"{str(other)!r} is not a pwlsim result file"  # (once: was wrapped in "cannot read")
     junk = tmp_path / "junk.h5"
     junk.write_bytes(b"not hdf5 at all")
     with pytest.raises(ResultFileError, match="cannot read"):

@@ -548,6 +548,8 @@ def load_result(path):
             )
             _check_layout(res)
             return res
+    except ResultFileError:
+        raise  # (an OSError too: as it is, not wrapped in "cannot read")
     except (KeyError, ValueError, TypeError) as exc:  # the format tag, but not every part of the layout
         raise ResultFileError(f"{path!r} is an incomplete or damaged pwlsim result file ({exc})") from None
     except OSError as exc:

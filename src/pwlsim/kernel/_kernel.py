@@ -364,6 +364,14 @@ def _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, n
 
 
 @njit(cache=True, _nrt=False, inline="never")
+def _modal_f_call(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off, sgn):
+    """:func:`_modal_f` as a call: for the rare paths (the dip search, the turn-on probe),
+    so that the kernel holds one inlined copy of it (its Newton loop's), not three (less
+    code to compile: the kernel's compilation peak and time are those before them)."""
+    return _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off, sgn)
+
+
+@njit(cache=True, _nrt=False, inline="never")
 def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U,
          off, sgn):
     """An instant in (0, tau) where the checked f (fine at 0, tau/2 and tau) is below -tol.
@@ -383,8 +391,8 @@ def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
     sp = -1.0
     dp = 0.0
     for _ in range(40):
-        fs, dfs, _sc = _modal_f(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
-                                in_group, U, off, sgn)
+        fs, dfs, _sc = _modal_f_call(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                     in_group, U, off, sgn)
         if fs < -tol:
             return s, fs
         if dfs < 0.0:
@@ -1345,14 +1353,14 @@ def run_kernel(
                 # at V_f): then it is the one after f's maximum, bracketed from an instant
                 # where f > tol (the largest of tau/2, tau/4, ... that has one; nearer zero
                 # the root search would take the start's small f for a root)
-                fz, dfz, _sc = _modal_f(0.0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
-                                        in_group, U, off, sgn)
+                fz, dfz, _sc = _modal_f_call(0.0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx,
+                                             nu, in_group, U, off, sgn)
                 if dfz > 0.0:
                     sk = hi
                     for _ in range(40):
                         sk *= 0.5
-                        fk, _dk, _sc = _modal_f(sk, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx,
-                                                nu, in_group, U, off, sgn)
+                        fk, _dk, _sc = _modal_f_call(sk, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv,
+                                                     rw, nx, nu, in_group, U, off, sgn)
                         if fk > tol:
                             lo, flo = sk, fk
                             break

@@ -1,6 +1,6 @@
 """Instruction counts of one R1 ``simulate()``: a measure the host's speed drift cannot move.
 
-    python benchmarks/instructions.py [--case R1|R2|R3] [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound]
+    python benchmarks/instructions.py [--case R1|R2|R3|R4U] [--t-end 0.02] [--dt 5e-5] [--integrals] [--bound]
         [--specialise] [--cache-sim] [--json OUT.json]
 
 Runs R1 under ``valgrind --tool=callgrind`` with collection switched on only around one
@@ -18,6 +18,9 @@ Set ``PYTHONPATH`` to measure another checkout's ``src``. With ``--bound`` the m
 region runs the hand-written R1 kernel of ``bound_r1.py`` instead (the floor a generated
 kernel could approach; integrals do not apply). ``--case R2``/``R3``: the closed-loop
 drivetrains at the 50 kW point (integrals on, dt as given; use ``--dt 25e-6 --t-end 0.05``).
+``--case R4U``: the first ``--t-end`` seconds of R4's UDDS, conventional drivetrain (its
+light load: the boost in discontinuous conduction, pulse inhibit at standstill; use
+``--dt 25e-6 --t-end 40``, about 8 min).
 ``--specialise``: ``settings={"specialise": True}``, compiled (and cached in a private
 ``PWLSIM_CACHE_DIR``) by a run outside valgrind first. ``--cache-sim``: callgrind's
 cache and branch-predictor simulation too (``--cache-sim=yes --branch-sim=yes``; the
@@ -57,6 +60,11 @@ if case in ("R2", "R3"):
     s = (build_conventional if case == "R2" else build_dual_inverter)(load_scenario())
     run = lambda t: simulate(s.circuit, t_end=t, dt=dt, controls=s.controls, probes=[s.v_phase_probe],
                              settings={{"specialise": spec}})
+elif case == "R4U":
+    from pwlsim.scenario import load_scenario
+    from pwlsim.studies import run_cycle_switching
+    sc = load_scenario()
+    run = lambda t: run_cycle_switching(sc, "urban", dt=dt, t_end=max(t, 0.2), specialise=spec)
 elif bound:
     run = lambda t: B.run_bound(t, dt)
 else:
@@ -76,9 +84,16 @@ _CPU = ("import llvmlite.binding as ll; ll.initialize_native_target(); "
 
 
 def _commit():
+    """The commit of the measured pwlsim (the checkout ``PYTHONPATH`` points to, not this
+    script's), with ``+dirty`` where its ``src`` has uncommitted changes."""
     try:
-        return subprocess.run(["git", "-C", HERE, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+        src = subprocess.run([sys.executable, "-c", "import os, pwlsim; print(os.path.dirname(pwlsim.__file__))"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+        head = subprocess.run(["git", "-C", src, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                               check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", src, "status", "--porcelain", "--", "."], capture_output=True, text=True,
+                               check=True).stdout.strip()
+        return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return None
 
@@ -89,7 +104,7 @@ def main():
     ap.add_argument("--dt", type=float, default=5e-5)
     ap.add_argument("--integrals", action="store_true", help="with the conduction integrals (default off)")
     ap.add_argument("--bound", action="store_true", help="the hand-written R1 kernel of bound_r1.py")
-    ap.add_argument("--case", choices=("R1", "R2", "R3"), default="R1")
+    ap.add_argument("--case", choices=("R1", "R2", "R3", "R4U"), default="R1")
     ap.add_argument("--specialise", action="store_true", help="settings specialise=True")
     ap.add_argument("--cache-sim", action="store_true", help="simulate the caches and the branch predictor too")
     ap.add_argument("--compile-in-valgrind", action="store_true",

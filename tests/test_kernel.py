@@ -861,6 +861,44 @@ def test_a_clamp_conducting_inside_one_sub_step_is_found(tank_reference, dt_over
     assert abs(A - A_ref) < 1e-9 * A_ref
 
 
+def _damped_clamp(zeta, v_clamp, x0, t_end, dt):
+    """A series R-L-C ringing with damping ratio zeta, its capacitor clamped by an ideal
+    diode + 10 Ohm to v_clamp: one brief conduction near the first voltage peak. Returns
+    (the diode's event times, V(t) at the end)."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
+
+    L, C = 1e-3, 1e-6
+    c = Circuit("rlc").add(Inductor("L1", "t", "n", L=L)).add(Resistor("R0", "n", "0", R=2 * zeta * np.sqrt(L / C)))
+    c.add(Capacitor("C1", "t", "0", C=C)).add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=10.0))
+    c.add(VoltageSource("Vcl", "c", "0", value=v_clamp))
+    r = simulate(c, t_end=t_end, dt=dt, probes=["V(t)"], x0=x0, settings={"integrals": False})
+    return r.events[:, 0], r["V(t)"][-1]
+
+
+@pytest.mark.parametrize("zeta, v_clamp, x0, dts", [
+    (0.5, 1.86614092, [-0.182542, -8.685915], [0.1, 0.3, 0.36, 0.37]),  # T_d = 229 us, 1/alpha = 63 us
+    (0.95, 2.8, [-0.3, 0.0], [0.05, 0.1, 0.2]),  # T_d = 636 us, 1/alpha = 33 us
+])
+def test_a_conduction_of_a_damped_ringing_inside_one_sub_step_is_found(zeta, v_clamp, x0, dts):
+    """A decaying quantity dips between samples that no parabola through them shows (session
+    24's review: at zeta = 0.5 the conduction was lost from dt = 0.36 T_d, the end state off
+    by 0.3 %; fixed, and this case fails on the code before). Found at dt below 0.37 T_d and
+    1.5 decay time constants (here also beyond the latter): the events and the end voltage of
+    a step of T_d / 4000, which brackets the 7.4 / 28.8 us conduction with 30 / 180 steps. The
+    zeta = 0.95 case guards the stated range (up to 0.2 T_d = 3.8 / alpha; from 0.25 T_d it
+    is missed, before and after the fix)."""
+    L, C = 1e-3, 1e-6
+    T_d = 2 * np.pi * np.sqrt(L * C) / np.sqrt(1 - zeta ** 2)
+    t_end = 2 * T_d if zeta < 0.9 else 0.6e-3
+    ev_ref, v_ref = _damped_clamp(zeta, v_clamp, x0, t_end, T_d / 4000)
+    assert len(ev_ref) == 2
+    for k in dts:
+        ev, v = _damped_clamp(zeta, v_clamp, x0, t_end, k * T_d)
+        assert len(ev) == 2, k
+        np.testing.assert_allclose(ev, ev_ref, rtol=0, atol=1e-9 * T_d)
+        assert abs(v - v_ref) <= 1e-9 * abs(v_ref), k
+
+
 def _boost_with_c_oss(dt):
     """A 24 V boost at 50 kHz, duty 0.4, in discontinuous conduction at 100 Ohm, with 1 nF
     of C_oss across its switch (R_on = R_D = 50 mOhm): after the inductor current ends,

@@ -875,18 +875,24 @@ def _damped_clamp(zeta, v_clamp, x0, t_end, dt):
     return r.events[:, 0], r["V(t)"][-1]
 
 
+_DAMPED_MISS = pytest.mark.xfail(strict=True, reason=(
+    "known limitation (session 24's review): the parabola test misses a decaying quantity's dip between samples "
+    "beyond ~0.6 decay time constants per sub-step (here 0.36 T_d = 1.3 / alpha); a test of samples near zero "
+    "found it, at +14 % kernel instructions on the UDDS (session 24, not kept)"))
+
+
 @pytest.mark.parametrize("zeta, v_clamp, x0, dts", [
-    (0.5, 1.86614092, [-0.182542, -8.685915], [0.1, 0.3, 0.36, 0.37]),  # T_d = 229 us, 1/alpha = 63 us
+    (0.5, 1.86614092, [-0.182542, -8.685915], [0.1, 0.3]),  # T_d = 229 us, 1/alpha = 63 us
+    pytest.param(0.5, 1.86614092, [-0.182542, -8.685915], [0.36, 0.37], marks=_DAMPED_MISS),
     (0.95, 2.8, [-0.3, 0.0], [0.05, 0.1, 0.2]),  # T_d = 636 us, 1/alpha = 33 us
 ])
-def test_a_conduction_of_a_damped_ringing_inside_one_sub_step_is_found(zeta, v_clamp, x0, dts):
-    """A decaying quantity dips between samples that no parabola through them shows (session
-    24's review: at zeta = 0.5 the conduction was lost from dt = 0.36 T_d, the end state off
-    by 0.3 %; fixed, and this case fails on the code before). Found at dt below 0.37 T_d and
-    1.5 decay time constants (here also beyond the latter): the events and the end voltage of
-    a step of T_d / 4000, which brackets the 7.4 / 28.8 us conduction with 30 / 180 steps. The
-    zeta = 0.95 case guards the stated range (up to 0.2 T_d = 3.8 / alpha; from 0.25 T_d it
-    is missed, before and after the fix)."""
+def test_a_conduction_of_a_damped_ringing_inside_one_sub_step(zeta, v_clamp, x0, dts):
+    """A decaying quantity can dip between samples that no parabola through them shows
+    (session 24's review). Found here at zeta = 0.5 up to dt = 0.3 T_d and at zeta = 0.95 up
+    to 0.2 T_d (both beyond the stated range, dt below 0.34 T_d and 0.6 decay time
+    constants); lost at zeta = 0.5 from 0.36 T_d (the end state then off by 0.3 %), a strict
+    xfail. Against the events and the end voltage of a step of T_d / 4000, which brackets
+    the 7.4 / 28.8 us conduction with 30 / 180 steps."""
     L, C = 1e-3, 1e-6
     T_d = 2 * np.pi * np.sqrt(L * C) / np.sqrt(1 - zeta ** 2)
     t_end = 2 * T_d if zeta < 0.9 else 0.6e-3

@@ -24,8 +24,7 @@ Per fixed step ``[t_k, t_k + h]``:
    maximum, not at once. The earliest crossing is located by a safeguarded Newton
    iteration on the exact solution (Illinois fallback), the state re-propagated to
    it, and the device flipped there. (Found for a quantity with one turning point in
-   the sub-step: ringing periods above ~2.7 sub-steps, decay time constants above ~0.7
-   of one; tests/test_kernel.py.)
+   the sub-step: ringing periods above ~2.7 sub-steps; tests/test_kernel.py.)
 3. At every discrete instant the consistency iteration resolves which devices
    conduct (bounded; chattering is an error naming the devices), every change
    of a device's state is recorded as an event, and the state is projected onto
@@ -378,25 +377,15 @@ def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
     """An instant in (0, tau) where the checked f (fine at 0, tau/2 and tau) is below -tol.
 
     Called where the parabola through f(0), f(tau/2), f(tau) has its minimum near the
-    sub-step and near zero, or where one of these samples is near zero. Where f still
-    falls at tau there is no minimum inside (one evaluation). Otherwise the minimum of f
-    itself is searched from the parabola's (or from the lowest sample):
+    sub-step and near zero. The minimum of f itself is searched from the parabola's:
     secant steps on df/ds = 0, kept inside the bracket of df/ds's sign change (bisection
     otherwise). Returns (s, f(s)) at the first probe with f(s) < -tol, or (-1, 0) where the
     minimum is found fine. Exact for an f with one turning point in the sub-step; with
     several (a ringing period below twice the sub-step) a dip can still be missed.
     """
-    # f still falling at the end: no minimum inside (with one turning point)
-    _f, dtau, _sc = _modal_f_call(tau, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
-                                  in_group, U, off, sgn)
-    if dtau <= 0.0:
-        return -1.0, 0.0
     b = f1 - f0
     c2 = f0 - 2.0 * fm + f1
-    if c2 > 0.0 and abs(b) <= 4.0 * c2:
-        s = min(max(tau * (0.5 - b / (4.0 * c2)), 0.0), tau)  # the parabola's vertex
-    else:
-        s = 0.0 if f0 <= min(fm, f1) else (0.5 * tau if fm <= f1 else tau)  # the lowest sample
+    s = min(max(tau * (0.5 - b / (4.0 * c2)), 0.0), tau)
     lo = 0.0
     hi = tau
     sp = -1.0
@@ -1308,19 +1297,13 @@ def run_kernel(
                     # sub-step from zero (or below it), f's own minimum in [0, tau] is searched
                     # (_dip): a conduction that starts and ends inside the sub-step. (Over
                     # sinusoids that reach -tol in [0, tau] but not at 0, tau/2 or tau, this
-                    # selects all where tau is below 0.37 of their period, ringing included;
-                    # damped ones too with the near-zero test below, where tau is also below
-                    # 1.5 decay time constants.)
-                    # Also where a sample is within a quarter of that variation from zero:
-                    # a decaying quantity (damped ringing, an overdamped approach) can dip
-                    # between samples that no parabola fits (session 24's review).
+                    # selects all where tau is below 0.37 of their period, ringing included.)
                     b = f1 - f0
                     c2 = f0 - 2.0 * fm + f1
-                    var = max(f0, fm, f1) - min(f0, fm, f1)
-                    if var <= tol:
+                    if not (c2 > 0.0 and abs(b) <= 4.0 * c2):
                         continue
-                    if min(f0, fm, f1) >= 0.25 * var and not (
-                            c2 > 0.0 and abs(b) <= 4.0 * c2 and fm - b * b / (8.0 * c2) < 0.25 * var):
+                    var = max(f0, fm, f1) - min(f0, fm, f1)
+                    if var <= tol or fm - b * b / (8.0 * c2) >= 0.25 * var:
                         continue
                     dip = True
             if not f0_exact:

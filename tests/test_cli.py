@@ -212,3 +212,41 @@ def test_reproduce_with_a_bad_scenario_makes_no_output_directory(tmp_path, capsy
     assert main(["reproduce", "--quick", "--scenario", str(tmp_path / scenario), "--out", str(out)]) == 2
     assert _err(capsys).startswith("pwlsim: error: ")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_ctrl_c_during_the_numba_import_is_one_line(tmp_path):
+    """``import pwlsim`` (the command's own start) imports no numba: an interrupt
+    while ``simulate`` imports it (half a second of every cold start) is the command's
+    one line and exit 130, not a traceback (the package imported the simulator, and
+    with it numba, before the command's handler was in place)."""
+    out = tmp_path / "r.h5"
+    code = f"""
+import sys
+class _Stop:  # Ctrl-C as numba's import begins
+    def find_spec(self, name, path=None, target=None):
+        if name == "numba":
+            raise KeyboardInterrupt
+        return None
+sys.meta_path.insert(0, _Stop())
+import pwlsim.cli
+sys.exit(pwlsim.cli.main(["simulate", {BUCK!r}, "--t-end", "1e-4", "--no-progress", "--out", {str(out)!r}]))
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (p.returncode, p.stderr) == (130, "pwlsim: interrupted\n")
+    assert os.listdir(tmp_path) == []
+
+
+def test_the_package_names_resolve_on_first_use():
+    """The lazily imported names are the modules' own objects, and listed."""
+    import pwlsim
+    from pwlsim._simulate import SimSettings, simulate
+    from pwlsim.result import Result, load_result
+
+    assert (pwlsim.simulate, pwlsim.SimSettings, pwlsim.Result, pwlsim.load_result) == (
+        simulate, SimSettings, Result, load_result)
+    assert set(pwlsim.__all__) <= set(dir(pwlsim))
+    code = "import sys, pwlsim.cli; print(sorted({'numba', 'numpy', 'scipy', 'h5py'} & set(sys.modules)))"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.stdout.strip() == "[]", p.stdout + p.stderr
+    with pytest.raises(AttributeError, match="no_such_name"):
+        pwlsim.no_such_name  # noqa: B018

@@ -846,13 +846,14 @@ def tank_reference():
     return _clamped_tank_reference()
 
 
-@pytest.mark.parametrize("dt_over_T", [0.01, 0.1, 0.25, 0.3, 0.37, 0.5])
+@pytest.mark.parametrize("dt_over_T", [0.01, 0.1, 0.25, 0.3, 0.37, 0.5, 0.7, 1.0, 1.3, 2.0, 3.7])
 def test_a_clamp_conducting_inside_one_sub_step_is_found(tank_reference, dt_over_T):
     """Diode conductions shorter than a sub-step (the last ones last 0.4 % of a period) are
-    found at every step up to 0.37 of the period (and at 0.5 here, where the midpoint
-    meets the peaks): the events and the end amplitude are those of the piecewise exact
-    reference (session 22's review: at 0.01 T the end-of-sub-step check found 34 of the 80
-    events and left 8.0028 V, at 0.5 T none and 9.49 V)."""
+    found at every step, several periods of the ringing per sub-step included: the events
+    and the end amplitude are those of the piecewise exact reference (session 22's review:
+    at 0.01 T the end-of-sub-step check found 34 of the 80 events and left 8.0028 V, at 0.5 T
+    none and 9.49 V; up to session 24 the check held below 0.37 of the period, now a sub-step
+    longer than 1 / omega is sampled in panels that short)."""
     A_ref, ev_ref = tank_reference
     assert len(ev_ref) == 80 and 8.0 < A_ref < 8.001  # the reference itself: 40 clamps
     A, ev = _clamped_tank(dt_over_T)
@@ -875,24 +876,18 @@ def _damped_clamp(zeta, v_clamp, x0, t_end, dt):
     return r.events[:, 0], r["V(t)"][-1]
 
 
-_DAMPED_MISS = pytest.mark.xfail(strict=True, reason=(
-    "known limitation (session 24's review): the parabola test misses a decaying quantity's dip between samples "
-    "beyond ~0.6 decay time constants per sub-step (here 0.36 T_d = 1.3 / alpha); a test of samples near zero "
-    "found it, at +14 % kernel instructions on the UDDS (session 24, not kept)"))
-
-
 @pytest.mark.parametrize("zeta, v_clamp, x0, dts", [
-    (0.5, 1.86614092, [-0.182542, -8.685915], [0.1, 0.3]),  # T_d = 229 us, 1/alpha = 63 us
-    pytest.param(0.5, 1.86614092, [-0.182542, -8.685915], [0.36, 0.37], marks=_DAMPED_MISS),
-    (0.95, 2.8, [-0.3, 0.0], [0.05, 0.1, 0.2]),  # T_d = 636 us, 1/alpha = 33 us
+    # T_d = 229 us, 1/alpha = 63 us
+    (0.5, 1.86614092, [-0.182542, -8.685915], [0.1, 0.3, 0.36, 0.37, 0.5, 1.0, 2.0]),
+    (0.95, 2.8, [-0.3, 0.0], [0.05, 0.1, 0.2, 0.37, 0.9]),  # T_d = 636 us, 1/alpha = 33 us
 ])
 def test_a_conduction_of_a_damped_ringing_inside_one_sub_step(zeta, v_clamp, x0, dts):
     """A decaying quantity can dip between samples that no parabola through them shows
-    (session 24's review). Found here at zeta = 0.5 up to dt = 0.3 T_d and at zeta = 0.95 up
-    to 0.2 T_d (both beyond the stated range, dt below 0.34 T_d and 0.6 decay time
-    constants); lost at zeta = 0.5 from 0.36 T_d (the end state then off by 0.3 %), a strict
-    xfail. Against the events and the end voltage of a step of T_d / 4000, which brackets
-    the 7.4 / 28.8 us conduction with 30 / 180 steps."""
+    (session 24's review: at zeta = 0.5 the conduction was lost from 0.36 T_d, the end state
+    then off by 0.3 %). A sub-step longer than 1 / |lambda| of the modes the diode's row sees
+    is sampled in panels that short (session 25), so the conduction is found at every step,
+    up to two periods of the ringing per sub-step. Against the events and the end voltage of
+    a step of T_d / 4000, which brackets the 7.4 / 28.8 us conduction with 30 / 180 steps."""
     L, C = 1e-3, 1e-6
     T_d = 2 * np.pi * np.sqrt(L * C) / np.sqrt(1 - zeta ** 2)
     t_end = 2 * T_d if zeta < 0.9 else 0.6e-3
@@ -903,6 +898,30 @@ def test_a_conduction_of_a_damped_ringing_inside_one_sub_step(zeta, v_clamp, x0,
         assert len(ev) == 2, k
         np.testing.assert_allclose(ev, ev_ref, rtol=0, atol=1e-9 * T_d)
         assert abs(v - v_ref) <= 1e-9 * abs(v_ref), k
+
+
+def test_a_device_rows_rate_is_its_fastest_visible_mode():
+    """The scan's trigger (_row_rates): the largest |lambda| of the modes a device's checked
+    row sees -- the R-L-C's 1/sqrt(LC) while the diode blocks, the faster of its two real
+    modes while it conducts -- and not a faster mode elsewhere in the circuit (a 1 ns R-C
+    beside it, which the diode's row does not see)."""
+    from pwlsim._simulate import _row_rates
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
+    from pwlsim.statespace import StateSpaceModel
+
+    L, C = 1e-3, 1e-6
+    c = Circuit("rlc").add(Inductor("L1", "t", "n", L=L)).add(Resistor("R0", "n", "0", R=np.sqrt(L / C)))
+    c.add(Capacitor("C1", "t", "0", C=C)).add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=10.0))
+    c.add(VoltageSource("Vcl", "c", "0", value=2.0))
+    c.add(VoltageSource("V2", "a", "0", value=1.0)).add(Resistor("R2", "a", "b", R=1.0))
+    c.add(Capacitor("C2", "b", "0", C=1e-9))
+    ss = StateSpaceModel(c.compile())
+    off, on = ss.build(0), ss.build(1)
+    assert np.max(np.abs(off.lam)) == pytest.approx(1e9)  # (the R-C: in the circuit, not in the row)
+    assert _row_rates(ss, 0, off, 1)[0] == pytest.approx(1.0 / np.sqrt(L * C), rel=1e-12)
+    lam_on = np.sort(np.abs(on.lam))
+    assert lam_on[-1] == pytest.approx(1e9) and np.all(on.lam.imag == 0.0)
+    assert _row_rates(ss, 1, on, 1)[0] == pytest.approx(lam_on[-2], rel=1e-12)
 
 
 def _boost_with_c_oss(dt):
@@ -924,12 +943,14 @@ def _boost_with_c_oss(dt):
 
 def test_brief_diode_reconductions_of_a_ringing_switch_node_are_found():
     """The diode's nanosecond re-conductions (a device that turns on with no current yet and
-    whose conduction ends inside the next sub-step) are found at every step below 0.37 of
-    the ringing period (0.89 us): the same events and V(out) to 1e-9 at 0.3 us ... 10 ns
-    (before session 23: 'diode chatter' at every one of these steps)."""
+    whose conduction ends inside the next sub-step) are found at every step: the same
+    events and V(out) to 1e-9 at 5 us (5.6 periods of the 0.89 us ringing, a quarter of the
+    switching period) ... 10 ns. Before session 23: 'diode chatter' at 0.3 us ... 10 ns;
+    sessions 23-24: found below 0.37 of the ringing period, at 1 / 2 / 5 us 1,650 / 1,336 /
+    1,078 of the 4,348 events, V(out) 0.6 / 9.6 / 4.4 % low."""
     v_ref, ev_ref = _boost_with_c_oss(1e-8)
     assert 75.0 < v_ref < 85.0
-    for dt in (3e-7, 1e-7):
+    for dt in (5e-6, 2e-6, 1e-6, 3e-7, 1e-7):
         v, ev = _boost_with_c_oss(dt)
         assert ev.shape == ev_ref.shape
         np.testing.assert_array_equal(ev[:, 2], ev_ref[:, 2])  # the event kinds, in order

@@ -185,6 +185,10 @@ class _ConfigCache:
         self.cand = np.zeros((cap, mc, nd), np.int64)
         self.nw = np.zeros(cap, np.int64)
         self.w = np.zeros((cap, max(nd, 1)), np.int64)
+        # per device, the fastest rate [1/s] in its checked row (the largest |lambda| of the
+        # modes the row sees): the in-sub-step check samples a sub-step longer than 1 / rate
+        # at intervals of at most 1 / rate (kernel: _scan)
+        self.wr = np.zeros((cap, max(nd, 1)))
         self.ni = np.zeros(cap, np.int64)
         self.ia = np.zeros((cap, max(ni, 1)), np.int64)
         # the integrand rows of those channels, packed (fast path): channel a's row is
@@ -217,7 +221,7 @@ class _ConfigCache:
     def arrays(self):
         return (self.flags, self.loop, self.lam, self.V, self.Vinv, self.real, self.W, self.sn, self.si, self.sv, self.P, self.Kx,
                 self.Ku,
-                self.cand, self.nw, self.w, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
+                self.cand, self.nw, self.w, self.wr, self.ni, self.ia, self.ip, self.np_, self.nz, self.zc, self.IC,
                 self.kn, self.kc, self.KC,
                 self.f_ok, self.f_h, self.f_om, self.f_Phi, self.f_Gam)
 
@@ -240,6 +244,7 @@ class _ConfigCache:
         self.sn[i], self.si[i], self.sv[i] = _sparse_rows(cfg)
         self.Kx[i, :nc], self.Ku[i, :nc], self.cand[i, :nc] = cfg.Kx, cfg.Ku, cfg.cand
         self._fast_lists(i, mask, cfg)
+        self.wr[i] = _row_rates(self.ss, mask, cfg, self.wr.shape[1])
         self.f_ok[i] = 0
         self.masks.append(mask)
         self.data.append(cfg)
@@ -316,6 +321,29 @@ class _ConfigCache:
         self.hvals = np.full(hs, -1, np.int64)
         for i, mk in enumerate(self.masks):
             self._insert(mk, i)
+
+
+def _row_rates(ss, mask, cfg, size):
+    """Per device, the largest |lambda_i| [1/s] over the modes its checked row sees.
+
+    The checked row is the device's current where it conducts in configuration
+    ``mask``, its voltage where it blocks; mode i is seen where (C_r V)_i is nonzero
+    (above 1e-12 of the row's largest entry: rounding). Zero for an ideal switch and for
+    a configuration without a decomposition (invalid, or the fallback).
+    """
+    rates = np.zeros(size)
+    if cfg.invalid or cfg.fallback or cfg.lam.size == 0:
+        return rates
+    lam = np.abs(cfg.lam)
+    for d in range(ss.nd):
+        if ss.dev_kind[d] == DEV_SW:
+            continue
+        r = (ss.row_dev_i if (mask >> d) & 1 else ss.row_dev_v) + d
+        cv = np.abs(cfg.C[r] @ cfg.V)
+        top = cv.max(initial=0.0)
+        if top > 0.0:
+            rates[d] = float(lam[cv > 1e-12 * top].max())
+    return rates
 
 
 def _mode_spread(cfg):

@@ -21,10 +21,15 @@ Per fixed step ``[t_k, t_k + h]``:
    zero, the minimum of the exact solution is searched (:func:`_dip`): a conduction
    that starts and ends inside one sub-step. A device at its threshold at the start
    (just turned on, no current yet) whose quantity rises first crosses after its
-   maximum, not at once. The earliest crossing is located by a safeguarded Newton
-   iteration on the exact solution (Illinois fallback), the state re-propagated to
-   it, and the device flipped there. (Found for a quantity with one turning point in
-   the sub-step: ringing periods above ~2.7 sub-steps; tests/test_kernel.py.)
+   maximum, not at once. That test needs one turning point of the quantity in the
+   sub-step, so a sub-step longer than the device row's fastest time scale (1 / the
+   largest |lambda| of the modes the row sees, ``c_wr``, or 1 / an input's frequency)
+   is checked in panels that short instead (:func:`_scan`; a mode whose transient has
+   decayed below a thousandth of the tolerance no longer counts, so a stiff parasitic
+   mode costs panels only just after it is excited). The earliest crossing is located
+   by a safeguarded Newton iteration on the exact solution (Illinois fallback), the
+   state re-propagated to it, and the device flipped there (tests/test_kernel.py:
+   ringing several periods per sub-step, damped and undamped).
 3. At every discrete instant the consistency iteration resolves which devices
    conduct (bounded; chattering is an error naming the devices), every change
    of a device's state is recorded as an event, and the state is projected onto
@@ -372,22 +377,24 @@ def _modal_f_call(s, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, 
 
 
 @njit(cache=True, _nrt=False, inline="never")
-def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U,
-         off, sgn):
-    """An instant in (0, tau) where the checked f (fine at 0, tau/2 and tau) is below -tol.
+def _dip(s0, tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group,
+         U, off, sgn):
+    """An instant in (s0, s0 + tau) where the checked f (fine at s0, s0 + tau/2 and s0 +
+    tau; the sub-step's own s: s0 = 0 but in :func:`_scan`'s panels) is below -tol.
 
     Called where the parabola through f(0), f(tau/2), f(tau) has its minimum near the
     sub-step and near zero. The minimum of f itself is searched from the parabola's:
     secant steps on df/ds = 0, kept inside the bracket of df/ds's sign change (bisection
     otherwise). Returns (s, f(s)) at the first probe with f(s) < -tol, or (-1, 0) where the
-    minimum is found fine. Exact for an f with one turning point in the sub-step; with
-    several (a ringing period below twice the sub-step) a dip can still be missed.
+    minimum is found fine. Exact for an f with one turning point in the interval; with
+    several a dip can be missed, which is why a sub-step longer than the row's fastest
+    time scale is searched in :func:`_scan`'s panels.
     """
     b = f1 - f0
     c2 = f0 - 2.0 * fm + f1
-    s = min(max(tau * (0.5 - b / (4.0 * c2)), 0.0), tau)
-    lo = 0.0
-    hi = tau
+    s = s0 + min(max(tau * (0.5 - b / (4.0 * c2)), 0.0), tau)
+    lo = s0
+    hi = s0 + tau
     sp = -1.0
     dp = 0.0
     for _ in range(40):
@@ -414,6 +421,104 @@ def _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
         dp = dfs
         s = s_n
     return -1.0, 0.0
+
+
+@njit(cache=True, _nrt=False)
+def _parabola_dips(f0, fm, f1, tol):
+    """Does the parabola through f(0), f(tau/2), f(tau) have its minimum inside [-tau/2,
+    3 tau/2] and within a quarter of f's variation over the interval from zero (or below
+    it)? Then f's own minimum is searched (:func:`_dip`)."""
+    b = f1 - f0
+    c2 = f0 - 2.0 * fm + f1
+    if not (c2 > 0.0 and abs(b) <= 4.0 * c2):
+        return False
+    var = max(f0, fm, f1) - min(f0, fm, f1)
+    return not (var <= tol or fm - b * b / (8.0 * c2) >= 0.25 * var)
+
+
+#: most panels :func:`_scan` samples a sub-step in (beyond, the rest is one panel)
+SCAN_PANELS = 512
+
+
+@njit(cache=True, _nrt=False, inline="never")
+def _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off,
+          sgn):
+    """The first transition of the checked f in a sub-step longer than its row's fastest
+    time scale: f sampled at the ends and middle of panels (exact, from the modal form),
+    each tested as a whole sub-step is (below -tol at a sample, or the parabola's dip and
+    :func:`_dip`).
+
+    A panel starting at s is at most 1 / rate(s) long, rate(s) the largest |lambda_i| over
+    the modes the row sees (C_r V, ``work_c``) whose transient in f is still above a
+    thousandth of tol at s, and the largest input frequency ``om_max``: then f has at most
+    one turning point in each, as the parabola test needs. (A decayed mode no longer shapes
+    f: the panels widen once the fast modes have decayed, and a sub-step that starts with
+    them decayed is one panel.) At most :data:`SCAN_PANELS` panels; beyond, the rest of the
+    sub-step is one.
+
+    Returns (lo, f(lo), hi, f(hi), found): hi the first instant found with f < -tol, lo
+    the last sample before it where f > 0 (0 and f0 where there is none); not found:
+    (lo, f(lo), tau, f(tau), False).
+    """
+    top = 0.0
+    for i in range(n):
+        top = max(top, abs(work_c[i].real) + abs(work_c[i].imag))
+    lo, flo = 0.0, f0
+    fa = f0
+    sa = 0.0
+    for k in range(SCAN_PANELS):
+        rate = om_max
+        for i in range(n):
+            cr = work_c[i]
+            ca = abs(cr.real) + abs(cr.imag)
+            if ca <= 1e-12 * top:
+                continue
+            li = c_lam[cu, i]
+            if li.real < 0.0:
+                # mode i's transient in f: (C_r V)_i e^{lam_i s} (z_i(0) - sum_g wu_gi / (j w_g -
+                # lam_i)); below a thousandth of tol by sa, it no longer shapes f
+                z = E2[i]
+                for g in range(ngrp):
+                    wgi = wu[g, i]
+                    if wgi != 0.0:
+                        z -= cdiv(wgi, complex(-li.real, omega[g] - li.imag))
+                if ca * (abs(z.real) + abs(z.imag)) * np.exp(li.real * sa) <= 1e-3 * tol:
+                    continue
+            rate = max(rate, abs(li))
+        rest = tau - sa
+        if rate * rest <= 1.0 or k == SCAN_PANELS - 1:
+            sb = tau
+        else:
+            sb = sa + 1.0 / rate
+            if sb >= tau:
+                sb = tau
+        sm = 0.5 * (sa + sb)
+        fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                    in_group, U, off, sgn)
+        if fm < -tol:
+            return lo, flo, sm, fm, True
+        fb, _d, _sc = _modal_f_call(sb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                    in_group, U, off, sgn)
+        if fb < -tol:
+            if fm > 0.0:
+                lo, flo = sm, fm
+            return lo, flo, sb, fb, True
+        if _parabola_dips(fa, fm, fb, tol):
+            s_neg, f_neg = _dip(sa, sb - sa, tol, fa, fm, fb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
+                                c_sv, rw, nx, nu, in_group, U, off, sgn)
+            if s_neg >= 0.0:
+                if fm > 0.0 and sm < s_neg:
+                    lo, flo = sm, fm
+                return lo, flo, s_neg, f_neg, True
+        if fm > 0.0:
+            lo, flo = sm, fm
+        if fb > 0.0:
+            lo, flo = sb, fb
+        fa = fb
+        if sb >= tau:
+            break
+        sa = sb
+    return lo, flo, tau, fa, False
 
 
 @njit(cache=True, _nrt=False, inline="never")
@@ -483,7 +588,7 @@ def run_kernel(
     # configuration cache
     hkeys, hvals, c_flags, c_loop, c_lam, c_V, c_Vinv, c_real, c_W, c_sn, c_si, c_sv, c_P,
     c_Kx, c_Ku, c_cand,
-    c_nw, c_w, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
+    c_nw, c_w, c_wr, c_ni, c_ia, c_ip, c_np, c_nz, c_zc, c_IC, c_kn, c_kc, c_KC, f_ok, f_h, f_om, f_Phi, f_Gam,
     # blocks and bus
     blk_kind, blk_par, blk_st, blk_next, bus,
     # settings
@@ -595,9 +700,13 @@ def run_kernel(
         ist[I_RUN_INIT] = 1
     t_ref = fst[F_TREF]
     # e^{j omega_g h/2} of the fast full-step path
+    # and the largest input frequency (with the rows' mode rates c_wr: where the crossing
+    # check samples a sub-step in panels), a function of omega alone
+    om_max = 0.0
     for g in range(ngrp):
         w = omega[g]
         Rh[g] = complex(np.cos(w * 0.5 * h), np.sin(w * 0.5 * h)) if w != 0.0 else 1.0 + 0.0j
+        om_max = max(om_max, abs(w))
     eq[0, 0] = ist[I_EQ_N]  # edge queue: row 0 [count, -, -], rows 1..count [t, gate, value]
     eps_t = 1e-9 * h
     ci_mask = -1
@@ -1019,6 +1128,9 @@ def run_kernel(
                         t_ref = t
                         omega[g] = w_new
                         Rh[g] = complex(np.cos(w_new * 0.5 * h), np.sin(w_new * 0.5 * h)) if w_new != 0.0 else 1.0 + 0.0j
+                        om_max = 0.0
+                        for g2 in range(ngrp):
+                            om_max = max(om_max, abs(omega[g2]))
                         eth_ok = False
                     in_c[k] = a_new
                     ybuf_ci = -1
@@ -1284,7 +1396,13 @@ def run_kernel(
                 f1, fm, f0 = off - f1, off - fm, off - f0
             hi = tau
             dip = False
-            if f1 < -tol:
+            # a sub-step longer than the row's fastest time scale (1 / the largest |lambda|
+            # it sees, or an input's frequency): the test below needs one turning point in
+            # it, so f is sampled in panels that short (_scan), wherever it ends
+            scan = tau * max(c_wr[cu, du], om_max) > 1.0
+            if scan:
+                fhi = f1
+            elif f1 < -tol:
                 fhi = f1
             else:
                 # fine at the end: also at the midpoint (the state the half steps pass)?
@@ -1341,13 +1459,20 @@ def run_kernel(
                 for q in range(nx):
                     b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
                 work_c[i] = b
-            if dip:
-                s_neg, f_neg = _dip(tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv,
-                                    rw, nx, nu, in_group, U, off, sgn)
+            if scan:
+                lo, flo, hi, fhi, found = _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
+                                                c_sv, rw, nx, nu, in_group, U, off, sgn)
+                if not found:
+                    if not f1 < -tol:
+                        continue
+                    hi, fhi = tau, f1  # (the end value of the propagation, where the modal one rounds to fine)
+            elif dip:
+                s_neg, f_neg = _dip(0.0, tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
+                                    c_sv, rw, nx, nu, in_group, U, off, sgn)
                 if s_neg < 0.0:
                     continue
                 hi, fhi = s_neg, f_neg
-            if flo <= tol:
+            if flo <= tol and lo == 0.0:
                 # at the threshold (within tol): the crossing is now, unless f rises first
                 # (a device that has just turned on and carries no current yet, or blocks
                 # at V_f): then it is the one after f's maximum, bracketed from an instant

@@ -924,6 +924,88 @@ def test_a_device_rows_rate_is_its_fastest_visible_mode():
     assert _row_rates(ss, 1, on, 1)[0] == pytest.approx(lam_on[-2], rel=1e-12)
 
 
+def _sine_clamped_tank(dt, t_end=0.6):
+    """The clamped tank of _clamped_tank (T = 0.2 ms) with the clamp a 1 Hz sine, 10 +-
+    2 V: the 9.49 V ringing first reaches it at 0.54 s, 2,700 periods in."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
+
+    c = Circuit("tank").add(Inductor("L1", "t", "0", L=_TANK_L)).add(Capacitor("C1", "t", "0", C=_TANK_C))
+    c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=_TANK_R))
+    c.add(VoltageSource("Vcl", "c", "0", value=10.0, waveform="sine", amplitude=2.0, frequency=1.0))
+    return _accuracy_warnings(c, t_end=t_end, dt=dt, probes=["V(t)"], x0=[-0.3, 0.0], settings={"integrals": False})
+
+
+def test_a_sub_step_of_hundreds_of_ringing_periods_is_checked_or_warned():
+    """A sub-step of 250 ringing periods (dt = 0.05 s) is checked in panels to its end: the
+    590 conductions of the sine-clamped tank are those of a step of T / 20 (session 25's
+    review: with the panels capped at 512, about 81 periods, 105 of 161 were found, and
+    nothing said so). Past SCAN_PANELS panels (dt = 0.2 s, 1,000 periods) the rest of a
+    sub-step is one panel: conductions are lost, and the run counts and warns."""
+    from pwlsim.kernel._kernel import SCAN_PANELS
+
+    ref, w_ref = _sine_clamped_tank(1e-5)
+    assert len(ref.events) == 590 and not w_ref and ref.stats["scan_panels"] == 0
+    r, w = _sine_clamped_tank(0.05)
+    assert not w and r.stats["scan_capped_substeps"] == 0 and r.stats["scan_panels"] > 10 * r.stats["substeps"]
+    assert len(r.events) == len(ref.events)
+    np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-8 * _TANK_T)
+    assert abs(r["V(t)"][-1] - ref["V(t)"][-1]) < 1e-9
+    r, w = _sine_clamped_tank(0.2)
+    assert r.stats["scan_capped_substeps"] > 0 and len(r.events) < len(ref.events)
+    assert len(w) == 1 and f"more than {SCAN_PANELS} of the device's fastest time scales" in w[0]
+
+
+def _tank_at_rest_or_with_a_fast_source(x0, dt, fast_source):
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
+
+    c = Circuit("tank").add(Inductor("L1", "t", "0", L=_TANK_L)).add(Capacitor("C1", "t", "0", C=_TANK_C))
+    c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=_TANK_R))
+    c.add(VoltageSource("Vcl", "c", "0", value=_TANK_V))
+    if fast_source:  # a 1 MHz source with its load, in no loop with the tank
+        c.add(VoltageSource("Vhf", "h", "0", waveform="sine", amplitude=1.0, frequency=1e6))
+        c.add(Resistor("Rh", "h", "0", R=1.0))
+    return simulate(c, t_end=40 * _TANK_T, dt=dt, probes=["V(t)"], x0=x0, settings={"integrals": False})
+
+
+def test_modes_at_rest_and_sources_a_row_does_not_see_cost_one_panel():
+    """The panels follow what shapes the checked quantity now (session 25's review): an
+    undamped tank at rest, its ringing two periods per sub-step, has nothing to sample (it
+    was 512 panels per check, 41-286 us per step), and a 1 MHz source the diode's row does
+    not see leaves the tank's 80 clamp events and their cost as they are without it (every
+    row was sampled at the source's rate: 5.85 s instead of 0.011 s)."""
+    r = _tank_at_rest_or_with_a_fast_source([0.0, 0.0], 2 * _TANK_T, False)
+    assert len(r.events) == 0 and r.stats["scan_panels"] == r.stats["substeps"] == 20
+    ref = _tank_at_rest_or_with_a_fast_source([-0.3, 0.0], 1e-5, False)
+    r = _tank_at_rest_or_with_a_fast_source([-0.3, 0.0], 1e-5, True)
+    assert len(ref.events) == 80 and ref.stats["scan_panels"] == 0
+    np.testing.assert_array_equal(r.events[:, 1:3], ref.events[:, 1:3])  # (device, kind)
+    np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-9 * _TANK_T)
+    assert r.stats["scan_panels"] <= r.stats["substeps"]
+
+
+def _rectifier(dt):
+    """A 10 V, 100 kHz sine through an ideal diode and 1 Ohm into 1 uF || 1 kOhm (from 9 V):
+    a conduction of about 0.3 us near every peak."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Resistor, VoltageSource
+
+    c = Circuit("rect").add(VoltageSource("Vs", "a", "0", waveform="sine", amplitude=10.0, frequency=1e5))
+    c.add(Diode("D1", "a", "k")).add(Resistor("Rs", "k", "o", R=1.0)).add(Capacitor("Co", "o", "0", C=1e-6))
+    c.add(Resistor("Rl", "o", "0", R=1e3))
+    return simulate(c, t_end=2e-4, dt=dt, probes=["V(o)"], x0=[9.0], settings={"integrals": False})
+
+
+@pytest.mark.parametrize("dt", [1e-6, 3e-5, 1e-4])
+def test_a_source_faster_than_the_step_is_sampled_at_its_rate(dt):
+    """A diode row that sees a source of period 10 us, at steps up to ten of its periods: the
+    sub-step is sampled in panels of 1 / omega, so every one of the 40 conductions is found,
+    at the instants of a 10 ns step."""
+    ref = _rectifier(1e-8)
+    r = _rectifier(dt)
+    assert len(ref.events) == len(r.events) == 40
+    np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-15)
+    assert abs(r["V(o)"][-1] - ref["V(o)"][-1]) < 1e-12
+
+
 def _boost_with_c_oss(dt):
     """A 24 V boost at 50 kHz, duty 0.4, in discontinuous conduction at 100 Ohm, with 1 nF
     of C_oss across its switch (R_on = R_D = 50 mOhm): after the inductor current ends,

@@ -895,6 +895,13 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
                           f"slowest modes may be off by up to about {mode_err:.1e} relatively over the run, bound "
                           f"{MODE_ERROR_WARN:g}): its states are not to be trusted; the extremes: {_value_extremes(net)}",
                           AccuracyWarning, stacklevel=2)
+        n_cap = int(ist[K.I_NSCAP])
+        if n_cap:
+            warnings.warn(f"pwlsim: {n_cap} device check(s) of a sub-step spanned more than {K.SCAN_PANELS} of the "
+                          "device's fastest time scales (ringing or source periods) and were checked in "
+                          f"{K.SCAN_PANELS} panels and one for the rest: a conduction inside that rest may have been "
+                          f"missed; a smaller dt (below {K.SCAN_PANELS} times the circuit's fastest period) checks "
+                          "every one", AccuracyWarning, stacklevel=2)
         if st.integrals:
             energy = _energy_audit(ss, net, int_names, acc, x_init, x_end)
             if abs(energy.get("relative_residual", 0.0)) > ENERGY_AUDIT_WARN:
@@ -920,6 +927,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
             "consistency_iterations": int(ist[K.I_NITER]),
             "max_iterations_at_an_instant": int(ist[K.I_MAXITER]),
             "located_crossings": int(ist[K.I_NROOT]),
+            # device checks of a sub-step longer than the row's time scales, in panels
+            # (kernel._scan): the panels sampled, and the checks that reached SCAN_PANELS
+            "scan_panels": int(ist[K.I_NPANEL]),
+            "scan_capped_substeps": int(ist[K.I_NSCAP]),
             "wall_time_s": wall,
             "constrained_configurations": int(sum(1 for c in cache.data if c.constrained)),
         }

@@ -24,9 +24,11 @@ Per fixed step ``[t_k, t_k + h]``:
    maximum, not at once. That test needs one turning point of the quantity in the
    sub-step, so a sub-step longer than the device row's fastest time scale (1 / the
    largest |lambda| of the modes the row sees, ``c_wr``, or 1 / an input's frequency)
-   is checked in panels that short instead (:func:`_scan`; a mode whose transient has
-   decayed below a thousandth of the tolerance no longer counts, so a stiff parasitic
-   mode costs panels only just after it is excited). The earliest crossing is located
+   is checked in panels that short instead (:func:`_scan`; a mode whose transient is
+   below a thousandth of the tolerance, decayed or at rest, and a source whose forced
+   response in the row is, do not count, so a stiff parasitic mode costs panels only
+   just after it is excited; past :data:`SCAN_PANELS` panels the rest is one and the
+   run warns). The earliest crossing is located
    by a safeguarded Newton iteration on the exact solution (Illinois fallback), the
    state re-propagated to it, and the device flipped there (tests/test_kernel.py:
    ringing several periods per sub-step, damped and undamped).
@@ -113,7 +115,9 @@ I_ETH_OK = 21
 I_NROT = 22
 I_YBUF_CI = 23
 I_EV_RESUME = 24  # the iteration converged before a return for a full event buffer
-N_IST = 25
+I_NSCAP = 25  # statistics: sub-step checks that reached _scan's SCAN_PANELS (see there)
+I_NPANEL = 26  # statistics: panels _scan sampled
+N_IST = 27
 
 # ---- float state slots (fst)
 F_T = 0
@@ -436,12 +440,13 @@ def _parabola_dips(f0, fm, f1, tol):
     return not (var <= tol or fm - b * b / (8.0 * c2) >= 0.25 * var)
 
 
-#: most panels :func:`_scan` samples a sub-step in (beyond, the rest is one panel)
-SCAN_PANELS = 512
+#: most panels :func:`_scan` samples a sub-step in (beyond, the rest is one panel, and
+#: the run counts the sub-step in ``stats["scan_capped_substeps"]`` and warns)
+SCAN_PANELS = 2048
 
 
 @njit(cache=True, _nrt=False, inline="never")
-def _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off,
+def _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off,
           sgn):
     """The first transition of the checked f in a sub-step longer than its row's fastest
     time scale: f sampled at the ends and middle of panels (exact, from the modal form),
@@ -450,43 +455,73 @@ def _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c
 
     A panel starting at s is at most 1 / rate(s) long, rate(s) the largest |lambda_i| over
     the modes the row sees (C_r V, ``work_c``) whose transient in f is still above a
-    thousandth of tol at s, and the largest input frequency ``om_max``: then f has at most
-    one turning point in each, as the parabola test needs. (A decayed mode no longer shapes
-    f: the panels widen once the fast modes have decayed, and a sub-step that starts with
-    them decayed is one panel.) At most :data:`SCAN_PANELS` panels; beyond, the rest of the
-    sub-step is one.
+    thousandth of tol at s (an undamped mode: its constant amplitude; a growing one: its
+    amplitude at tau), and the largest |omega_g| over the input groups whose forced
+    response in f is above a thousandth of tol: then f has at most one turning point in
+    each, as the parabola test needs. (A mode at rest or decayed, or a source the row does
+    not see, no longer shapes f: the panels widen once the fast modes have decayed, and a
+    sub-step without any is one panel.) At most :data:`SCAN_PANELS` panels; beyond, the
+    rest of the sub-step is one, and ``capped`` is returned True.
 
-    Returns (lo, f(lo), hi, f(hi), found): hi the first instant found with f < -tol, lo
-    the last sample before it where f > 0 (0 and f0 where there is none); not found:
-    (lo, f(lo), tau, f(tau), False).
+    Returns (lo, f(lo), hi, f(hi), found, capped, panels): hi the first instant found with
+    f < -tol, lo the last sample before it where f > 0 (0 and f0 where there is none);
+    not found: (lo, f(lo), tau, f(tau), False, capped, panels).
     """
     top = 0.0
     for i in range(n):
         top = max(top, abs(work_c[i].real) + abs(work_c[i].imag))
+    # the inputs' rate: groups whose forced response in f, sum_i (C_r V)_i wu_gi /
+    # (j w_g - lam_i) through the modes and D_r U_g directly, is above a thousandth of tol
+    # (bounded from above term by term; a resonant term counts)
+    om = 0.0
+    for g in range(ngrp):
+        w = omega[g]
+        if w == 0.0 or abs(w) <= om:
+            continue
+        amp = 0.0
+        for i in range(n):
+            wgi = wu[g, i]
+            if wgi == 0.0:
+                continue
+            cr = work_c[i]
+            li = c_lam[cu, i]
+            den = abs(complex(-li.real, w - li.imag))
+            num = (abs(cr.real) + abs(cr.imag)) * (abs(wgi.real) + abs(wgi.imag))
+            amp += num / den if den > 0.0 else np.inf
+        for qq in range(nu):
+            qu = np.uint64(nx + qq)
+            ku = np.uint64(c_si[cu, rw, qu])
+            if in_group[ku] == g:
+                amp += abs(c_sv[cu, rw, qu]) * (abs(U[ku].real) + abs(U[ku].imag))
+        if amp > 1e-3 * tol:
+            om = abs(w)
     lo, flo = 0.0, f0
     fa = f0
     sa = 0.0
     for k in range(SCAN_PANELS):
-        rate = om_max
+        rate = om
         for i in range(n):
             cr = work_c[i]
             ca = abs(cr.real) + abs(cr.imag)
             if ca <= 1e-12 * top:
                 continue
             li = c_lam[cu, i]
-            if li.real < 0.0:
-                # mode i's transient in f: (C_r V)_i e^{lam_i s} (z_i(0) - sum_g wu_gi / (j w_g -
-                # lam_i)); below a thousandth of tol by sa, it no longer shapes f
-                z = E2[i]
-                for g in range(ngrp):
-                    wgi = wu[g, i]
-                    if wgi != 0.0:
-                        z -= cdiv(wgi, complex(-li.real, omega[g] - li.imag))
-                if ca * (abs(z.real) + abs(z.imag)) * np.exp(li.real * sa) <= 1e-3 * tol:
-                    continue
-            rate = max(rate, abs(li))
+            if abs(li) <= rate:
+                continue
+            # mode i's transient in f: (C_r V)_i e^{lam_i s} (z_i(0) - sum_g wu_gi / (j w_g -
+            # lam_i)); below a thousandth of tol by sa (growing: by tau), it does not shape f
+            z = E2[i]
+            for g in range(ngrp):
+                wgi = wu[g, i]
+                if wgi != 0.0:
+                    z -= cdiv(wgi, complex(-li.real, omega[g] - li.imag))
+            grow = np.exp(li.real * (sa if li.real < 0.0 else tau))
+            if ca * (abs(z.real) + abs(z.imag)) * grow <= 1e-3 * tol:
+                continue
+            rate = abs(li)
         rest = tau - sa
-        if rate * rest <= 1.0 or k == SCAN_PANELS - 1:
+        capped = k == SCAN_PANELS - 1 and rate * rest > 1.0
+        if rate * rest <= 1.0 or capped:
             sb = tau
         else:
             sb = sa + 1.0 / rate
@@ -496,29 +531,29 @@ def _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c
         fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
                                     in_group, U, off, sgn)
         if fm < -tol:
-            return lo, flo, sm, fm, True
+            return lo, flo, sm, fm, True, capped, k + 1
         fb, _d, _sc = _modal_f_call(sb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
                                     in_group, U, off, sgn)
         if fb < -tol:
             if fm > 0.0:
                 lo, flo = sm, fm
-            return lo, flo, sb, fb, True
+            return lo, flo, sb, fb, True, capped, k + 1
         if _parabola_dips(fa, fm, fb, tol):
             s_neg, f_neg = _dip(sa, sb - sa, tol, fa, fm, fb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
                                 c_sv, rw, nx, nu, in_group, U, off, sgn)
             if s_neg >= 0.0:
                 if fm > 0.0 and sm < s_neg:
                     lo, flo = sm, fm
-                return lo, flo, s_neg, f_neg, True
+                return lo, flo, s_neg, f_neg, True, capped, k + 1
         if fm > 0.0:
             lo, flo = sm, fm
         if fb > 0.0:
             lo, flo = sb, fb
         fa = fb
         if sb >= tau:
-            break
+            return lo, flo, tau, fa, False, capped, k + 1
         sa = sb
-    return lo, flo, tau, fa, False
+    return lo, flo, tau, fa, False, False, SCAN_PANELS
 
 
 @njit(cache=True, _nrt=False, inline="never")
@@ -1397,8 +1432,9 @@ def run_kernel(
             hi = tau
             dip = False
             # a sub-step longer than the row's fastest time scale (1 / the largest |lambda|
-            # it sees, or an input's frequency): the test below needs one turning point in
-            # it, so f is sampled in panels that short (_scan), wherever it ends
+            # it sees, or the largest input frequency: bounds; _scan counts only the modes
+            # and sources that shape f now, one panel where none do): the test below needs
+            # one turning point in it, so f is sampled in panels that short, wherever it ends
             scan = tau * max(c_wr[cu, du], om_max) > 1.0
             if scan:
                 fhi = f1
@@ -1460,12 +1496,17 @@ def run_kernel(
                     b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
                 work_c[i] = b
             if scan:
-                lo, flo, hi, fhi, found = _scan(tau, om_max, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
-                                                c_sv, rw, nx, nu, in_group, U, off, sgn)
+                lo, flo, hi, fhi, found, capped, npan = _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2,
+                                                              work_c, c_si, c_sv, rw, nx, nu, in_group, U, off, sgn)
+                ist[I_NPANEL] += npan
+                if capped:
+                    ist[I_NSCAP] += 1
                 if not found:
                     if not f1 < -tol:
                         continue
                     hi, fhi = tau, f1  # (the end value of the propagation, where the modal one rounds to fine)
+                    if lo >= hi:
+                        lo, flo = 0.0, f0
             elif dip:
                 s_neg, f_neg = _dip(0.0, tau, tol, f0, fm, f1, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
                                     c_sv, rw, nx, nu, in_group, U, off, sgn)

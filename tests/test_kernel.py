@@ -918,20 +918,25 @@ def test_a_device_rows_rate_is_its_fastest_visible_mode():
     ss = StateSpaceModel(c.compile())
     off, on = ss.build(0), ss.build(1)
     assert np.max(np.abs(off.lam)) == pytest.approx(1e9)  # (the R-C: in the circuit, not in the row)
-    assert _row_rates(ss, 0, off, 1)[0] == pytest.approx(1.0 / np.sqrt(L * C), rel=1e-12)
+    r_off = _row_rates(ss, 0, off, 2)
+    assert r_off[0] == pytest.approx(1.0 / np.sqrt(L * C), rel=1e-12) and r_off[1] == r_off[0]  # (and the largest)
     lam_on = np.sort(np.abs(on.lam))
     assert lam_on[-1] == pytest.approx(1e9) and np.all(on.lam.imag == 0.0)
-    assert _row_rates(ss, 1, on, 1)[0] == pytest.approx(lam_on[-2], rel=1e-12)
+    assert _row_rates(ss, 1, on, 2)[0] == pytest.approx(lam_on[-2], rel=1e-12)
 
 
-def _sine_clamped_tank(dt, t_end=0.6):
+def _sine_clamped_tank(dt, t_end=0.6, idle_diode=False):
     """The clamped tank of _clamped_tank (T = 0.2 ms) with the clamp a 1 Hz sine, 10 +-
-    2 V: the 9.49 V ringing first reaches it at 0.54 s, 2,700 periods in."""
+    2 V: the 9.49 V ringing first reaches it at 0.54 s, 2,700 periods in. ``idle_diode``:
+    a second diode from a -100 V source (through 10 Ohm) to the tank, which never conducts."""
     from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, Resistor, VoltageSource
 
     c = Circuit("tank").add(Inductor("L1", "t", "0", L=_TANK_L)).add(Capacitor("C1", "t", "0", C=_TANK_C))
     c.add(Diode("D1", "t", "k")).add(Resistor("R1", "k", "c", R=_TANK_R))
     c.add(VoltageSource("Vcl", "c", "0", value=10.0, waveform="sine", amplitude=2.0, frequency=1.0))
+    if idle_diode:
+        c.add(VoltageSource("Vn", "n", "0", value=-100.0)).add(Resistor("R2", "n", "m", R=_TANK_R))
+        c.add(Diode("D2", "m", "t"))
     return _accuracy_warnings(c, t_end=t_end, dt=dt, probes=["V(t)"], x0=[-0.3, 0.0], settings={"integrals": False})
 
 
@@ -950,9 +955,15 @@ def test_a_sub_step_of_hundreds_of_ringing_periods_is_checked_or_warned():
     assert len(r.events) == len(ref.events)
     np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-8 * _TANK_T)
     assert abs(r["V(t)"][-1] - ref["V(t)"][-1]) < 1e-9
+    # a diode that cannot conduct (its voltage stays below -90 V) costs no panel (session
+    # 26's review: scanned to each sub-step's end, 257 k panels instead of 19.5 k)
+    r2, w2 = _sine_clamped_tank(0.05, idle_diode=True)
+    assert not w2 and r2.stats["scan_panels"] == r.stats["scan_panels"]
+    np.testing.assert_array_equal(r2.events[:, 0], r.events[:, 0])
     r, w = _sine_clamped_tank(0.2)
     assert r.stats["scan_capped_substeps"] > 0 and len(r.events) < len(ref.events)
     assert len(w) == 1 and f"more than {SCAN_PANELS} of the device's fastest time scales" in w[0]
+    assert "below 326 periods" in w[0]
 
 
 def _tank_at_rest_or_with_a_fast_source(x0, dt, fast_source):
@@ -967,14 +978,17 @@ def _tank_at_rest_or_with_a_fast_source(x0, dt, fast_source):
     return simulate(c, t_end=40 * _TANK_T, dt=dt, probes=["V(t)"], x0=x0, settings={"integrals": False})
 
 
-def test_modes_at_rest_and_sources_a_row_does_not_see_cost_one_panel():
+def test_modes_at_rest_and_sources_a_row_does_not_see_cost_no_panel():
     """The panels follow what shapes the checked quantity now (session 25's review): an
     undamped tank at rest, its ringing two periods per sub-step, has nothing to sample (it
-    was 512 panels per check, 41-286 us per step), and a 1 MHz source the diode's row does
+    was 512 panels per check, 41-286 us per step), nor has a small ringing far from the
+    clamp (session 26's review: 126 k panels), and a 1 MHz source the diode's row does
     not see leaves the tank's 80 clamp events and their cost as they are without it (every
     row was sampled at the source's rate: 5.85 s instead of 0.011 s)."""
     r = _tank_at_rest_or_with_a_fast_source([0.0, 0.0], 2 * _TANK_T, False)
-    assert len(r.events) == 0 and r.stats["scan_panels"] == r.stats["substeps"] == 20
+    assert len(r.events) == 0 and r.stats["substeps"] == 20 and r.stats["scan_panels"] == 0
+    r = _tank_at_rest_or_with_a_fast_source([-0.01, 0.0], 2 * _TANK_T, False)  # 0.32 V against 8 V
+    assert len(r.events) == 0 and r.stats["scan_panels"] == 0
     ref = _tank_at_rest_or_with_a_fast_source([-0.3, 0.0], 1e-5, False)
     r = _tank_at_rest_or_with_a_fast_source([-0.3, 0.0], 1e-5, True)
     assert len(ref.events) == 80 and ref.stats["scan_panels"] == 0

@@ -187,8 +187,9 @@ class _ConfigCache:
         self.w = np.zeros((cap, max(nd, 1)), np.int64)
         # per device, the fastest rate [1/s] in its checked row (the largest |lambda| of the
         # modes the row sees): the in-sub-step check samples a sub-step longer than 1 / rate
-        # at intervals of at most 1 / rate (kernel: _scan)
-        self.wr = np.zeros((cap, max(nd, 1)))
+        # at intervals of at most 1 / rate (kernel: _scan); the last column the largest of
+        # them (one test per sub-step where no device's is reached)
+        self.wr = np.zeros((cap, max(nd, 1) + 1))
         self.ni = np.zeros(cap, np.int64)
         self.ia = np.zeros((cap, max(ni, 1)), np.int64)
         # the integrand rows of those channels, packed (fast path): channel a's row is
@@ -324,7 +325,8 @@ class _ConfigCache:
 
 
 def _row_rates(ss, mask, cfg, size):
-    """Per device, the largest |lambda_i| [1/s] over the modes its checked row sees.
+    """Per device, the largest |lambda_i| [1/s] over the modes its checked row sees, and
+    in the last of the ``size`` entries the largest over the devices.
 
     The checked row is the device's current where it conducts in configuration
     ``mask``, its voltage where it blocks; mode i is seen where (C_r V)_i is nonzero
@@ -343,6 +345,7 @@ def _row_rates(ss, mask, cfg, size):
         top = cv.max(initial=0.0)
         if top > 0.0:
             rates[d] = float(lam[cv > 1e-12 * top].max())
+    rates[-1] = rates[: ss.nd].max(initial=0.0)
     return rates
 
 
@@ -898,10 +901,10 @@ def simulate(circuit, t_end, dt, controls=(), probes=None, x0=None, decimation=1
         n_cap = int(ist[K.I_NSCAP])
         if n_cap:
             warnings.warn(f"pwlsim: {n_cap} device check(s) of a sub-step spanned more than {K.SCAN_PANELS} of the "
-                          "device's fastest time scales (ringing or source periods) and were checked in "
-                          f"{K.SCAN_PANELS} panels and one for the rest: a conduction inside that rest may have been "
-                          f"missed; a smaller dt (below {K.SCAN_PANELS} times the circuit's fastest period) checks "
-                          "every one", AccuracyWarning, stacklevel=2)
+                          "device's fastest time scales (1 / |lambda| of its ringing, 1 / omega of a source) and "
+                          f"were checked in {K.SCAN_PANELS} panels and one for the rest: a conduction inside that rest "
+                          f"may have been missed; a dt below {K.SCAN_PANELS / (2 * math.pi):.0f} periods of the "
+                          "fastest ringing or source checks every one", AccuracyWarning, stacklevel=2)
         if st.integrals:
             energy = _energy_audit(ss, net, int_names, acc, x_init, x_end)
             if abs(energy.get("relative_residual", 0.0)) > ENERGY_AUDIT_WARN:

@@ -27,8 +27,9 @@ Per fixed step ``[t_k, t_k + h]``:
    is checked in panels that short instead (:func:`_scan`; a mode whose transient is
    below a thousandth of the tolerance, decayed or at rest, and a source whose forced
    response in the row is, do not count, so a stiff parasitic mode costs panels only
-   just after it is excited; past :data:`SCAN_PANELS` panels the rest is one and the
-   run warns). The earliest crossing is located
+   just after it is excited; a row that cannot reach its threshold, by the bound of its
+   terms, and the part after an earlier device's crossing are not sampled; past
+   :data:`SCAN_PANELS` panels the rest is one and the run warns). The earliest crossing is located
    by a safeguarded Newton iteration on the exact solution (Illinois fallback), the
    state re-propagated to it, and the device flipped there (tests/test_kernel.py:
    ringing several periods per sub-step, damped and undamped).
@@ -445,38 +446,84 @@ def _parabola_dips(f0, fm, f1, tol):
 SCAN_PANELS = 2048
 
 
+@njit(cache=True, _nrt=False)
+def _forced(wgi, li, w):
+    """wu_gi / (j w - lam_i): mode i's forced response to input group g (inf at an exact
+    resonance, where it is unbounded)."""
+    d = complex(-li.real, w - li.imag)
+    if d.real == 0.0 and d.imag == 0.0:
+        return complex(np.inf, 0.0)
+    return cdiv(wgi, d)
+
+
 @njit(cache=True, _nrt=False, inline="never")
-def _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U, off,
-          sgn):
-    """The first transition of the checked f in a sub-step longer than its row's fastest
-    time scale: f sampled at the ends and middle of panels (exact, from the modal form),
-    each tested as a whole sub-step is (below -tol at a sample, or the parabola's dip and
+def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U,
+          off, sgn):
+    """The first transition of the checked f in [0, s_end] of a sub-step of length tau
+    longer than its row's fastest time scale (s_end < tau: another device crosses at
+    s_end): f sampled at the ends and middle of panels (exact, from the modal form), each
+    tested as a whole sub-step is (below -tol at a sample, or the parabola's dip and
     :func:`_dip`).
 
-    A panel starting at s is at most 1 / rate(s) long, rate(s) the largest |lambda_i| over
-    the modes the row sees (C_r V, ``work_c``) whose transient in f is still above a
-    thousandth of tol at s (an undamped mode: its constant amplitude; a growing one: its
-    amplitude at tau), and the largest |omega_g| over the input groups whose forced
-    response in f is above a thousandth of tol: then f has at most one turning point in
-    each, as the parabola test needs. (A mode at rest or decayed, or a source the row does
-    not see, no longer shapes f: the panels widen once the fast modes have decayed, and a
-    sub-step without any is one panel.) At most :data:`SCAN_PANELS` panels; beyond, the
-    rest of the sub-step is one, and ``capped`` is returned True.
+    f(s) = sgn (c + sum_i Re[(C_r V)_i a_i e^{lam_i s}] + sum_{g: w_g != 0} Re[b_g e^{j w_g s}]):
+    the constant c (the DC groups' forced response and D_r U, less the threshold), each
+    mode's transient a_i = z_i(0) - sum_g wu_gi / (j w_g - lam_i), each source's forced
+    response b_g. Where c stays above tol beyond the sum of every term's bound, f cannot
+    cross in [0, s_end]: no panel is sampled (a device far from its threshold).
+
+    Otherwise a panel starting at s is at most 1 / rate(s) long, rate(s) the largest
+    |lambda_i| over the modes the row sees whose transient is still above a thousandth of
+    tol at s (undamped: its constant amplitude; growing: its amplitude at s_end), and the
+    largest |w_g| over the groups whose forced response is above a thousandth of tol: for
+    one mode or one source, f then has at most one turning point in each, as the parabola
+    test needs (with several, turning points can be closer: a dip of under ~1e-3 of the
+    amplitude between two close humps can be missed). A mode at rest or decayed, or a
+    source the row does not see, does not shape f: the panels widen once the fast modes
+    have decayed, and a sub-step without any is one panel. At most :data:`SCAN_PANELS`
+    panels; beyond, the rest of [0, s_end] is one, and ``capped`` is returned True.
 
     Returns (lo, f(lo), hi, f(hi), found, capped, panels): hi the first instant found with
     f < -tol, lo the last sample before it where f > 0 (0 and f0 where there is none);
-    not found: (lo, f(lo), tau, f(tau), False, capped, panels).
+    not found: (lo, f(lo), s_end, f(s_end), False, capped, panels).
     """
     top = 0.0
     for i in range(n):
         top = max(top, abs(work_c[i].real) + abs(work_c[i].imag))
-    # the inputs' rate: groups whose forced response in f, sum_i (C_r V)_i wu_gi /
-    # (j w_g - lam_i) through the modes and D_r U_g directly, is above a thousandth of tol
-    # (bounded from above term by term; a resonant term counts)
+    # the terms of f and their bounds (L1 norms of complex products: from above)
+    c = -off
+    cabs = abs(off)
+    bound = 0.0
+    for qq in range(nu):
+        qu = np.uint64(nx + qq)
+        ku = np.uint64(c_si[cu, rw, qu])
+        svq = c_sv[cu, rw, qu]
+        if omega[np.uint64(in_group[ku])] == 0.0:
+            c += svq * U[ku].real
+            cabs += abs(svq * U[ku].real)
+    for i in range(n):
+        cr = work_c[i]
+        ca = abs(cr.real) + abs(cr.imag)
+        if ca <= 1e-12 * top:
+            continue
+        li = c_lam[cu, i]
+        z = E2[i]
+        for g in range(ngrp):
+            wgi = wu[g, i]
+            if wgi != 0.0:
+                p = _forced(wgi, li, omega[g])
+                z -= p
+                if omega[g] == 0.0:
+                    t = cr.real * p.real - cr.imag * p.imag
+                    c += t
+                    cabs += abs(t)
+        grow = 1.0 if li.real <= 0.0 else np.exp(li.real * s_end)
+        bound += ca * (abs(z.real) + abs(z.imag)) * grow
+    # the inputs' rate: the largest |w_g| whose forced response in f is above a
+    # thousandth of tol (a resonant term counts)
     om = 0.0
     for g in range(ngrp):
         w = omega[g]
-        if w == 0.0 or abs(w) <= om:
+        if w == 0.0:
             continue
         amp = 0.0
         for i in range(n):
@@ -484,17 +531,18 @@ def _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_s
             if wgi == 0.0:
                 continue
             cr = work_c[i]
-            li = c_lam[cu, i]
-            den = abs(complex(-li.real, w - li.imag))
-            num = (abs(cr.real) + abs(cr.imag)) * (abs(wgi.real) + abs(wgi.imag))
-            amp += num / den if den > 0.0 else np.inf
+            p = _forced(wgi, c_lam[cu, i], w)
+            amp += (abs(cr.real) + abs(cr.imag)) * (abs(p.real) + abs(p.imag))
         for qq in range(nu):
             qu = np.uint64(nx + qq)
             ku = np.uint64(c_si[cu, rw, qu])
             if in_group[ku] == g:
                 amp += abs(c_sv[cu, rw, qu]) * (abs(U[ku].real) + abs(U[ku].imag))
+        bound += amp
         if amp > 1e-3 * tol:
-            om = abs(w)
+            om = max(om, abs(w))
+    if sgn * c - bound > tol + 1e-12 * cabs:
+        return 0.0, f0, s_end, f0, False, False, 0
     lo, flo = 0.0, f0
     fa = f0
     sa = 0.0
@@ -508,25 +556,25 @@ def _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_s
             li = c_lam[cu, i]
             if abs(li) <= rate:
                 continue
-            # mode i's transient in f: (C_r V)_i e^{lam_i s} (z_i(0) - sum_g wu_gi / (j w_g -
-            # lam_i)); below a thousandth of tol by sa (growing: by tau), it does not shape f
+            # mode i's transient in f, (C_r V)_i a_i e^{lam_i s}: below a thousandth of tol
+            # by sa (growing: by s_end), it does not shape f
             z = E2[i]
             for g in range(ngrp):
                 wgi = wu[g, i]
                 if wgi != 0.0:
-                    z -= cdiv(wgi, complex(-li.real, omega[g] - li.imag))
-            grow = np.exp(li.real * (sa if li.real < 0.0 else tau))
+                    z -= _forced(wgi, li, omega[g])
+            grow = np.exp(li.real * (sa if li.real < 0.0 else s_end))
             if ca * (abs(z.real) + abs(z.imag)) * grow <= 1e-3 * tol:
                 continue
             rate = abs(li)
-        rest = tau - sa
+        rest = s_end - sa
         capped = k == SCAN_PANELS - 1 and rate * rest > 1.0
         if rate * rest <= 1.0 or capped:
-            sb = tau
+            sb = s_end
         else:
             sb = sa + 1.0 / rate
-            if sb >= tau:
-                sb = tau
+            if sb >= s_end:
+                sb = s_end
         sm = 0.5 * (sa + sb)
         fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
                                     in_group, U, off, sgn)
@@ -550,10 +598,10 @@ def _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_s
         if fb > 0.0:
             lo, flo = sb, fb
         fa = fb
-        if sb >= tau:
-            return lo, flo, tau, fa, False, capped, k + 1
+        if sb >= s_end:
+            return lo, flo, s_end, fa, False, capped, k + 1
         sa = sb
-    return lo, flo, tau, fa, False, False, SCAN_PANELS
+    return lo, flo, s_end, fa, False, False, SCAN_PANELS  # (not reached: the last panel ends at s_end)
 
 
 @njit(cache=True, _nrt=False, inline="never")
@@ -1399,6 +1447,8 @@ def run_kernel(
         cross_dev = -1
         t_cross = tau
         have_wu = False
+        # does any device's row need the panels (its largest rate, c_wr's last column)?
+        scan_any = tau * max(c_wr[cu, np.uint64(c_wr.shape[1] - 1)], om_max) > 1.0
         for iw in range(nwd):
             d = c_w[cu, iw] if fast == 1 else iw
             du = np.uint64(d)
@@ -1435,7 +1485,7 @@ def run_kernel(
             # it sees, or the largest input frequency: bounds; _scan counts only the modes
             # and sources that shape f now, one panel where none do): the test below needs
             # one turning point in it, so f is sampled in panels that short, wherever it ends
-            scan = tau * max(c_wr[cu, du], om_max) > 1.0
+            scan = scan_any and (tau * om_max > 1.0 or tau * c_wr[cu, du] > 1.0)
             if scan:
                 fhi = f1
             elif f1 < -tol:
@@ -1496,13 +1546,15 @@ def run_kernel(
                     b += rmul(c_sv[cu, rw, q], c_V[cu, np.uint64(c_si[cu, rw, q]), i])
                 work_c[i] = b
             if scan:
-                lo, flo, hi, fhi, found, capped, npan = _scan(tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2,
-                                                              work_c, c_si, c_sv, rw, nx, nu, in_group, U, off, sgn)
+                # (up to an earlier device's crossing: the sub-step ends there)
+                lo, flo, hi, fhi, found, capped, npan = _scan(t_cross, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu,
+                                                              omega, R2, work_c, c_si, c_sv, rw, nx, nu, in_group, U,
+                                                              off, sgn)
                 ist[I_NPANEL] += npan
                 if capped:
                     ist[I_NSCAP] += 1
                 if not found:
-                    if not f1 < -tol:
+                    if t_cross < tau or not f1 < -tol:
                         continue
                     hi, fhi = tau, f1  # (the end value of the propagation, where the modal one rounds to fine)
                     if lo >= hi:

@@ -724,6 +724,20 @@ def test_an_ideal_diode_across_a_source_is_a_short_circuit():
         simulate(c, 1e-5, 1e-6)
 
 
+def test_an_ideal_diode_that_would_clamp_a_capacitor_to_a_source_is_a_short_circuit():
+    """An L-C tank whose ringing reaches a source through an ideal diode: at the crossing the
+    diode's turn-on would close C1 - D1 - Vp, so the kernel refuses it and finds the same
+    crossing again until its sub-step bound (session 26's review: the message was 'the kernel
+    stalled ... the last located crossing was of D1'); the message names the loop and R_on."""
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Inductor, VoltageSource
+
+    c = Circuit("t").add(Inductor("L1", "t", "0", L=_TANK_L)).add(Capacitor("C1", "t", "0", C=_TANK_C))
+    c.add(Diode("D1", "t", "c")).add(VoltageSource("Vp", "c", "0", value=8.0))
+    with pytest.raises(SimulationError, match=r"short circuit through C1, D1, Vp: D1 turning on .* R_on > 0"):
+        simulate(c, t_end=20 * _TANK_T, dt=_TANK_T / 2000, probes=["V(t)"], x0=[-0.3, 0.0],
+                 settings={"integrals": False})
+
+
 @pytest.mark.parametrize("x0", ["1", [True], ["1.0"]])
 def test_x0_of_strings_or_booleans_is_refused(x0):
     """np.array('1', dtype=float) is 1.0: a string or a bool is no initial state."""

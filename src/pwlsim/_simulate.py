@@ -1130,6 +1130,15 @@ def _raise_kernel_error(status, ss, cache, fst, ist, net, controls=(), x0=None):
     if status == K.ST_ERR_STALL:
         d = int(ist[K.I_ERR_DEV])
         dev = f"; the last located crossing was of {ss.dev_names[d]}" if 0 <= d < ss.nd else ""
+        # a device whose turn-on closes a loop of voltage branches (an ideal diode between
+        # a capacitor and a source) keeps crossing and being refused: a short, said so
+        other = mask ^ (1 << d) if 0 <= d < ss.nd else -1
+        if other in cache.masks:
+            cfg = cache.data[cache.masks.index(other)]
+            if getattr(cfg, "invalid", False) and cfg.loop_text:
+                raise SimulationError(f"{where}: short circuit through {cfg.loop_text}: {ss.dev_names[d]} turning "
+                                      "on closes a loop of voltage sources / capacitors with nothing to limit its "
+                                      "current (an ideal diode has R_on = 0): give it R_on > 0 (e.g. 1 mOhm)")
         raise SimulationError(f"{where}: the kernel stalled: more than the bound of sub-steps "
                               f"(settings max_substeps) inside one fixed step{dev}")
     if status == K.ST_ERR_BLOCK:

@@ -1008,7 +1008,9 @@ def test_modes_at_rest_and_sources_a_row_does_not_see_cost_no_panel():
     assert len(ref.events) == 80 and ref.stats["scan_panels"] == 0
     np.testing.assert_array_equal(r.events[:, 1:3], ref.events[:, 1:3])  # (device, kind)
     np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-9 * _TANK_T)
-    assert r.stats["scan_panels"] <= r.stats["substeps"]
+    # (the fast source makes every row enter the scan: one panel per check, halved near the
+    # clamp's peaks where neither the samples nor the parabola settle it)
+    assert r.stats["scan_panels"] < 2 * r.stats["substeps"]
 
 
 def _rectifier(dt):
@@ -1032,6 +1034,42 @@ def test_a_source_faster_than_the_step_is_sampled_at_its_rate(dt):
     assert len(ref.events) == len(r.events) == 40
     np.testing.assert_allclose(r.events[:, 0], ref.events[:, 0], rtol=0, atol=1e-15)
     assert abs(r["V(o)"][-1] - ref["V(o)"][-1]) < 1e-12
+
+
+def _two_hump_clamp(dt, depth):
+    """10 V at 1 kHz plus 1.2 V at 3 kHz: a crest of two humps 0.235 rad apart (closer than
+    a panel of 1 / (3 w)), through an ideal diode + 1 Ohm into a source ``depth`` below the
+    crest (an R-C elsewhere holds the state). Returns (the diode's events, the crossings of
+    the sum with the clamp level by brentq: the exact instants)."""
+    from scipy.optimize import brentq
+
+    from pwlsim.circuit import Capacitor, Circuit, Diode, Resistor, VoltageSource
+
+    w = 2e3 * np.pi
+    v = lambda t: 10.0 * np.sin(w * t) + 1.2 * np.sin(3 * w * t)  # noqa: E731
+    v_cl = v(np.linspace(0.0, 1e-3, 200001)).max() - depth
+    c = Circuit("h").add(VoltageSource("V1", "a", "m", waveform="sine", amplitude=10.0, frequency=1e3))
+    c.add(VoltageSource("V3", "m", "0", waveform="sine", amplitude=1.2, frequency=3e3))
+    c.add(Diode("D1", "a", "k")).add(Resistor("R1", "k", "c", R=1.0)).add(VoltageSource("Vcl", "c", "0", value=v_cl))
+    c.add(Resistor("Rx", "c", "y", R=1.0)).add(Capacitor("Cx", "y", "0", C=1e-6))
+    r = simulate(c, t_end=5e-3, dt=dt, probes=["V(y)"], x0=[0.0], settings={"integrals": False})
+    ts = np.linspace(0.0, 5e-3, 500001)
+    g = v(ts) - v_cl
+    ref = [brentq(lambda t: v(t) - v_cl, ts[k], ts[k + 1], xtol=1e-16) for k in np.flatnonzero(g[:-1] * g[1:] < 0)]
+    return r, np.array(ref)
+
+
+@pytest.mark.parametrize("dt", [1e-4, 3.3e-4, 1.3e-3])
+@pytest.mark.parametrize("depth", [1e-4, 1e-3])
+def test_a_conduction_between_two_close_humps_is_found(dt, depth):
+    """Two turning points in one panel (session 26's review: 0 to 18 of the 20 conductions
+    at these steps, without a warning): a panel that the samples and the parabola do not
+    settle is halved until the bound of f'' proves it free of a dip, so every conduction is
+    found, at the exact instants."""
+    r, ref = _two_hump_clamp(dt, depth)
+    assert len(ref) == 20 and r.stats["scan_capped_substeps"] == 0
+    assert len(r.events) == 20
+    np.testing.assert_allclose(r.events[:, 0], ref, rtol=0, atol=1e-12)
 
 
 def _boost_with_c_oss(dt):

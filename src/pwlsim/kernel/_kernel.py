@@ -444,6 +444,8 @@ def _parabola_dips(f0, fm, f1, tol):
 #: most panels :func:`_scan` samples a sub-step in (beyond, the rest is one panel, and
 #: the run counts the sub-step in ``stats["scan_capped_substeps"]`` and warns)
 SCAN_PANELS = 2048
+#: most halvings of panels in one sub-step's check (beyond, the parabola test alone)
+SCAN_SPLITS = 256
 
 
 @njit(cache=True, _nrt=False)
@@ -476,11 +478,18 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
     tol at s (undamped: its constant amplitude; growing: its amplitude at s_end), and the
     largest |w_g| over the groups whose forced response is above a thousandth of tol: for
     one mode or one source, f then has at most one turning point in each, as the parabola
-    test needs (with several, turning points can be closer: a dip of under ~1e-3 of the
-    amplitude between two close humps can be missed). A mode at rest or decayed, or a
-    source the row does not see, does not shape f: the panels widen once the fast modes
-    have decayed, and a sub-step without any is one panel. At most :data:`SCAN_PANELS`
-    panels; beyond, the rest of [0, s_end] is one, and ``capped`` is returned True.
+    test needs. With several, turning points can be closer (two humps of a crest), so a
+    panel the samples and the parabola do not settle is also bounded: f >= min(samples) -
+    2 a_ign - m2 (l/2)^2 / 8 over each half of length l/2 (the linear interpolant's error;
+    m2 bounds |f''| by the counted terms' amplitudes times |lambda|^2 or w^2, a_ign sums
+    the ignored terms' amplitudes); where that is not above -tol the panel is halved, up to
+    16 times per panel and :data:`SCAN_SPLITS` times per call (beyond, where terms nearly
+    cancel as near a resonance and their bound says little, the parabola test alone
+    decides). A mode at rest or decayed, or a source the
+    row does not see, does not shape f: the panels widen once the fast modes have decayed,
+    and a sub-step without any is one panel. At most :data:`SCAN_PANELS` panels of full
+    length (and 4 SCAN_PANELS in all); beyond, the rest of [0, s_end] is one, and
+    ``capped`` is returned True.
 
     Returns (lo, f(lo), hi, f(hi), found, capped, panels): hi the first instant found with
     f < -tol, lo the last sample before it where f > 0 (0 and f0 where there is none);
@@ -519,8 +528,11 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
         grow = 1.0 if li.real <= 0.0 else np.exp(li.real * s_end)
         bound += ca * (abs(z.real) + abs(z.imag)) * grow
     # the inputs' rate: the largest |w_g| whose forced response in f is above a
-    # thousandth of tol (a resonant term counts)
+    # thousandth of tol (a resonant term counts); the counted ones' bound of |f''|
+    # (amplitude w^2), the others' amplitudes
     om = 0.0
+    m2_src = 0.0
+    a_src = 0.0
     for g in range(ngrp):
         w = omega[g]
         if w == 0.0:
@@ -541,67 +553,100 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
         bound += amp
         if amp > 1e-3 * tol:
             om = max(om, abs(w))
+            m2_src += amp * w * w
+        else:
+            a_src += amp
     if sgn * c - bound > tol + 1e-12 * cabs:
         return 0.0, f0, s_end, f0, False, False, 0
     lo, flo = 0.0, f0
     fa = f0
     sa = 0.0
-    for k in range(SCAN_PANELS):
+    npan = 0
+    nfull = 0  # panels not halved (SCAN_PANELS of them at most; all panels: 4 SCAN_PANELS)
+    nsplit = 0
+    capped = False
+    for k in range(4 * SCAN_PANELS):
+        # at sa: the rate of the terms that shape f, a bound m2 of their |f''| over
+        # [sa, s_end] (a decaying mode's largest at sa, a growing one's at s_end), and the
+        # amplitudes a_ign of those that do not (each below a thousandth of tol)
         rate = om
+        m2 = m2_src
+        a_ign = a_src
         for i in range(n):
             cr = work_c[i]
             ca = abs(cr.real) + abs(cr.imag)
             if ca <= 1e-12 * top:
                 continue
             li = c_lam[cu, i]
-            if abs(li) <= rate:
-                continue
-            # mode i's transient in f, (C_r V)_i a_i e^{lam_i s}: below a thousandth of tol
-            # by sa (growing: by s_end), it does not shape f
             z = E2[i]
             for g in range(ngrp):
                 wgi = wu[g, i]
                 if wgi != 0.0:
                     z -= _forced(wgi, li, omega[g])
-            grow = np.exp(li.real * (sa if li.real < 0.0 else s_end))
-            if ca * (abs(z.real) + abs(z.imag)) * grow <= 1e-3 * tol:
+            amp = ca * (abs(z.real) + abs(z.imag)) * np.exp(li.real * (sa if li.real < 0.0 else s_end))
+            if amp <= 1e-3 * tol:
+                a_ign += amp
                 continue
-            rate = abs(li)
+            ml = abs(li)
+            rate = max(rate, ml)
+            m2 += amp * ml * ml
         rest = s_end - sa
-        capped = k == SCAN_PANELS - 1 and rate * rest > 1.0
-        if rate * rest <= 1.0 or capped:
-            sb = s_end
+        last = nfull == SCAN_PANELS - 1 or k == 4 * SCAN_PANELS - 1
+        if rate * rest <= 1.0 or last:
+            capped = capped or (last and rate * rest > 1.0)
+            lp = rest
         else:
-            sb = sa + 1.0 / rate
-            if sb >= s_end:
-                sb = s_end
-        sm = 0.5 * (sa + sb)
-        fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
-                                    in_group, U, off, sgn)
-        if fm < -tol:
-            return lo, flo, sm, fm, True, capped, k + 1
+            lp = min(1.0 / rate, rest)
+        sb = sa + lp if lp < rest else s_end
         fb, _d, _sc = _modal_f_call(sb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
                                     in_group, U, off, sgn)
-        if fb < -tol:
-            if fm > 0.0:
-                lo, flo = sm, fm
-            return lo, flo, sb, fb, True, capped, k + 1
-        if _parabola_dips(fa, fm, fb, tol):
-            s_neg, f_neg = _dip(sa, sb - sa, tol, fa, fm, fb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si,
-                                c_sv, rw, nx, nu, in_group, U, off, sgn)
-            if s_neg >= 0.0:
-                if fm > 0.0 and sm < s_neg:
+        npan += 1
+        # the panel [sa, sb], halved while neither a sample below -tol, nor the parabola's
+        # dip, nor the bound min(samples) - 2 a_ign - m2 (lp/2)^2 / 8 over its halves (the
+        # linear interpolant's error) settles it: a dip between samples that the parabola
+        # does not show, as where several frequencies put two turning points in one panel
+        halved = False
+        for split in range(17):
+            sm = 0.5 * (sa + sb)
+            fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
+                                        in_group, U, off, sgn)
+            if fm < -tol:
+                return lo, flo, sm, fm, True, capped, npan
+            if fb < -tol:
+                if fm > 0.0:
                     lo, flo = sm, fm
-                return lo, flo, s_neg, f_neg, True, capped, k + 1
+                return lo, flo, sb, fb, True, capped, npan
+            if _parabola_dips(fa, fm, fb, tol):
+                s_neg, f_neg = _dip(sa, sb - sa, tol, fa, fm, fb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c,
+                                    c_si, c_sv, rw, nx, nu, in_group, U, off, sgn)
+                if s_neg >= 0.0:
+                    if fm > 0.0 and sm < s_neg:
+                        lo, flo = sm, fm
+                    return lo, flo, s_neg, f_neg, True, capped, npan
+            # (halving can settle it only where the samples, less the ignored terms, are
+            # above -tol; not where the bound is not finite: an exact resonance's secular term)
+            q = 0.5 * (sb - sa)
+            base = min(fa, fm, fb) - 2.0 * a_ign
+            low = base - m2 * q * q * 0.125
+            if not (low < -tol and base > -tol and np.isfinite(low)) or split == 16 or nsplit >= SCAN_SPLITS:
+                break  # (after 16 halvings of a panel or SCAN_SPLITS of the sub-step, as the
+                # parabola test alone: where the terms nearly cancel, near a resonance, their
+                # bound says little)
+            sb, fb = sm, fm
+            halved = True
+            npan += 1
+            nsplit += 1
+        if not halved:
+            nfull += 1
         if fm > 0.0:
             lo, flo = sm, fm
         if fb > 0.0:
             lo, flo = sb, fb
         fa = fb
         if sb >= s_end:
-            return lo, flo, s_end, fa, False, capped, k + 1
+            return lo, flo, s_end, fa, False, capped, npan
         sa = sb
-    return lo, flo, s_end, fa, False, False, SCAN_PANELS  # (not reached: the last panel ends at s_end)
+    return lo, flo, s_end, fa, False, capped, npan  # (not reached: the last panel ends at s_end)
 
 
 @njit(cache=True, _nrt=False, inline="never")

@@ -1036,24 +1036,26 @@ def test_a_source_faster_than_the_step_is_sampled_at_its_rate(dt):
     assert abs(r["V(o)"][-1] - ref["V(o)"][-1]) < 1e-12
 
 
-def _two_hump_clamp(dt, depth):
+def _two_hump_clamp(dt, depth, slow=0.0, t_end=5e-3):
     """10 V at 1 kHz plus 1.2 V at 3 kHz: a crest of two humps 0.235 rad apart (closer than
     a panel of 1 / (3 w)), through an ideal diode + 1 Ohm into a source ``depth`` below the
-    crest (an R-C elsewhere holds the state). Returns (the diode's events, the crossings of
-    the sum with the clamp level by brentq: the exact instants)."""
+    crest (an R-C elsewhere holds the state); ``slow``: plus that amplitude at 5 Hz (the
+    crests graze the clamp for many periods first). Returns (the run, the crossings of the
+    sum with the clamp level by brentq: the exact instants)."""
     from scipy.optimize import brentq
 
     from pwlsim.circuit import Capacitor, Circuit, Diode, Resistor, VoltageSource
 
     w = 2e3 * np.pi
-    v = lambda t: 10.0 * np.sin(w * t) + 1.2 * np.sin(3 * w * t)  # noqa: E731
+    v = lambda t: 10.0 * np.sin(w * t) + 1.2 * np.sin(3 * w * t) + slow * np.sin(0.005 * w * t)  # noqa: E731
     v_cl = v(np.linspace(0.0, 1e-3, 200001)).max() - depth
     c = Circuit("h").add(VoltageSource("V1", "a", "m", waveform="sine", amplitude=10.0, frequency=1e3))
-    c.add(VoltageSource("V3", "m", "0", waveform="sine", amplitude=1.2, frequency=3e3))
+    c.add(VoltageSource("V3", "m", "n", waveform="sine", amplitude=1.2, frequency=3e3))
+    c.add(VoltageSource("V5", "n", "0", waveform="sine", amplitude=slow, frequency=5.0))
     c.add(Diode("D1", "a", "k")).add(Resistor("R1", "k", "c", R=1.0)).add(VoltageSource("Vcl", "c", "0", value=v_cl))
     c.add(Resistor("Rx", "c", "y", R=1.0)).add(Capacitor("Cx", "y", "0", C=1e-6))
-    r = simulate(c, t_end=5e-3, dt=dt, probes=["V(y)"], x0=[0.0], settings={"integrals": False})
-    ts = np.linspace(0.0, 5e-3, 500001)
+    r = simulate(c, t_end=t_end, dt=dt, probes=["V(y)"], x0=[0.0], settings={"integrals": False})
+    ts = np.linspace(0.0, t_end, int(round(t_end / 1e-8)) + 1)
     g = v(ts) - v_cl
     ref = [brentq(lambda t: v(t) - v_cl, ts[k], ts[k + 1], xtol=1e-16) for k in np.flatnonzero(g[:-1] * g[1:] < 0)]
     return r, np.array(ref)
@@ -1070,6 +1072,18 @@ def test_a_conduction_between_two_close_humps_is_found(dt, depth):
     assert len(ref) == 20 and r.stats["scan_capped_substeps"] == 0
     assert len(r.events) == 20
     np.testing.assert_allclose(r.events[:, 0], ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("dt", [50e-3 / 12, 12.5e-3, 50e-3])
+def test_a_crest_grazing_its_clamp_for_many_periods_costs_no_lost_conduction(dt):
+    """The two-hump crest with 1 mV at 5 Hz on top, 0.25 mV of it above the clamp: the
+    crests graze the clamp for many periods before they cross it (session 26's third
+    review: a budget of 256 halvings per sub-step, spent on the grazing, lost conductions
+    without a warning; now a panel after a halved one is at most twice as long, not 1 / rate)."""
+    r, ref = _two_hump_clamp(dt, -7.5e-4, slow=1e-3, t_end=50e-3)
+    assert len(ref) == 88 and r.stats["scan_capped_substeps"] == 0
+    assert len(r.events) == 88
+    np.testing.assert_allclose(r.events[:, 0], ref, rtol=0, atol=1e-11)
 
 
 def _boost_with_c_oss(dt):

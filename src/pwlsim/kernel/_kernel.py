@@ -444,8 +444,9 @@ def _parabola_dips(f0, fm, f1, tol):
 #: most panels :func:`_scan` samples a sub-step in (beyond, the rest is one panel, and
 #: the run counts the sub-step in ``stats["scan_capped_substeps"]`` and warns)
 SCAN_PANELS = 2048
-#: most halvings of panels in one sub-step's check (beyond, the parabola test alone)
-SCAN_SPLITS = 256
+#: panels of one sub-step's check whose bound 16 halvings did not settle, after which
+#: the parabola test alone decides (terms that nearly cancel, as near a resonance)
+SCAN_SPLIT_FAILS = 16
 
 
 @njit(cache=True, _nrt=False)
@@ -483,9 +484,11 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
     2 a_ign - m2 (l/2)^2 / 8 over each half of length l/2 (the linear interpolant's error;
     m2 bounds |f''| by the counted terms' amplitudes times |lambda|^2 or w^2, a_ign sums
     the ignored terms' amplitudes); where that is not above -tol the panel is halved, up to
-    16 times per panel and :data:`SCAN_SPLITS` times per call (beyond, where terms nearly
-    cancel as near a resonance and their bound says little, the parabola test alone
-    decides). A mode at rest or decayed, or a source the
+    16 times, and the next panel is at most twice as long as the settled one (a
+    near-tangent stretch costs a few halvings per panel, not 16); after
+    :data:`SCAN_SPLIT_FAILS` panels that 16 halvings did not settle (terms that nearly
+    cancel, as near a resonance: their bound says little), the parabola test alone
+    decides. A mode at rest or decayed, or a source the
     row does not see, does not shape f: the panels widen once the fast modes have decayed,
     and a sub-step without any is one panel. At most :data:`SCAN_PANELS` panels of full
     length (and 4 SCAN_PANELS in all); beyond, the rest of [0, s_end] is one, and
@@ -562,8 +565,9 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
     fa = f0
     sa = 0.0
     npan = 0
-    nfull = 0  # panels not halved (SCAN_PANELS of them at most; all panels: 4 SCAN_PANELS)
-    nsplit = 0
+    nfull = 0  # panels of full length (SCAN_PANELS of them at most; all panels: 4 SCAN_PANELS)
+    lmax = np.inf  # after a halved panel, the next one's length limit: twice its length
+    nfail = 0  # panels the bound did not settle in 16 halvings
     capped = False
     for k in range(4 * SCAN_PANELS):
         # at sa: the rate of the terms that shape f, a bound m2 of their |f''| over
@@ -597,6 +601,10 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
             lp = rest
         else:
             lp = min(1.0 / rate, rest)
+        full = True
+        if lmax < lp and not last:
+            lp = lmax
+            full = False
         sb = sa + lp if lp < rest else s_end
         fb, _d, _sc = _modal_f_call(sb, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
                                     in_group, U, off, sgn)
@@ -606,6 +614,7 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
         # linear interpolant's error) settles it: a dip between samples that the parabola
         # does not show, as where several frequencies put two turning points in one panel
         halved = False
+        settled = False
         for split in range(17):
             sm = 0.5 * (sa + sb)
             fm, _d, _sc = _modal_f_call(sm, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_si, c_sv, rw, nx, nu,
@@ -628,16 +637,22 @@ def _scan(s_end, tau, tol, f0, n, ngrp, c_lam, cu, E2, wu, omega, R2, work_c, c_
             q = 0.5 * (sb - sa)
             base = min(fa, fm, fb) - 2.0 * a_ign
             low = base - m2 * q * q * 0.125
-            if not (low < -tol and base > -tol and np.isfinite(low)) or split == 16 or nsplit >= SCAN_SPLITS:
-                break  # (after 16 halvings of a panel or SCAN_SPLITS of the sub-step, as the
-                # parabola test alone: where the terms nearly cancel, near a resonance, their
-                # bound says little)
+            settled = low >= -tol
+            if settled or not (base > -tol and np.isfinite(low)) or nfail >= SCAN_SPLIT_FAILS:
+                break
+            if split == 16:
+                # (where the terms nearly cancel, near a resonance, their bound says little:
+                # after SCAN_SPLIT_FAILS such panels, the parabola test alone)
+                nfail += 1
+                break
             sb, fb = sm, fm
             halved = True
             npan += 1
-            nsplit += 1
-        if not halved:
+        if full and not halved:
             nfull += 1
+        # a panel the bound settled at its length: the next one up to twice that (back to
+        # 1 / rate), so a near-tangent stretch is not halved down from 1 / rate each time
+        lmax = 2.0 * (sb - sa) if settled else np.inf
         if fm > 0.0:
             lo, flo = sm, fm
         if fb > 0.0:

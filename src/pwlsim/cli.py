@@ -64,16 +64,23 @@ def _parser():
 
     for name, helptext in (("fig5", "Fig. 5: phase voltage and current of both drivetrains at 50 kW (closed loop)"),
                            ("fig6", "Fig. 6: analytic vs simulated losses of both drivetrains at 50 kW (closed loop)"),
-                           ("table4", "Table 4: drive-cycle energy efficiencies (analytic tier)"),
+                           ("table4", "Table 4: drive-cycle energy efficiencies (analytic tier; --tier loss_map or switching)"),
                            ("fig7", "Fig. 7: drivetrain loss power over both drive cycles (analytic tier)")):
         f = sub.add_parser(name, help=helptext)
         f.add_argument("--out", default="out", help="output directory (default: out)")
         f.add_argument("--scenario", default=None, help="scenario file (default: the bundled paper scenario)")
         f.add_argument("--json", action="store_true", help="print the JSON result")
-    sub.choices["table4"].add_argument("--tier", choices=("analytic", "loss_map"), default="analytic",
-                                       help="analytic (a), or loss maps from the switching simulator (b) beside it")
+    sub.choices["table4"].add_argument("--tier", choices=("analytic", "loss_map", "switching"), default="analytic",
+                                       help="analytic (a), or loss maps from the switching simulator (b) beside it, "
+                                            "or switching: both drivetrains over both whole cycles at switching "
+                                            "level, in parallel (minutes; table4_switching.json/.md)")
     sub.choices["table4"].add_argument("--scheduler", default=None, metavar="ADDRESS",
-                                       help="dask scheduler for --tier loss_map (default: local 2-process cluster)")
+                                       help="dask scheduler for --tier loss_map or switching (default: local "
+                                            "2-process cluster; 'synchronous': one run after the other here)")
+    sub.choices["table4"].add_argument("--t-end", type=_float, default=None,
+                                       help="--tier switching: simulate only the first T seconds of each cycle")
+    sub.choices["table4"].add_argument("--dt", type=_float, default=None,
+                                       help="--tier switching: kernel step [s] (default 25e-6)")
 
     cs = sub.add_parser("cycle-switching", help="a drive cycle at switching level, closed loop "
                                                  "(issue 7 R4; the whole HWFET takes minutes)")
@@ -322,11 +329,19 @@ def _cmd_study(a):
     elif a.cmd == "table4":
         from .studies import run_table4
 
-        if a.scheduler and a.tier != "loss_map":
-            raise PwlsimError("--scheduler applies only to --tier loss_map")
-        opts = {"scheduler": a.scheduler, "progress": sys.stderr.isatty()} if a.tier == "loss_map" else {}
+        if a.scheduler and a.tier == "analytic":
+            raise PwlsimError("--scheduler applies only to --tier loss_map or switching")
+        if (a.t_end is not None or a.dt is not None) and a.tier != "switching":
+            raise PwlsimError(f"{'--t-end' if a.t_end is not None else '--dt'} applies only to --tier switching")
+        opts = {"scheduler": a.scheduler, "progress": sys.stderr.isatty()} if a.tier != "analytic" else {}
+        if a.tier == "switching":
+            opts.update(t_end=a.t_end, **({} if a.dt is None else {"dt": a.dt}))
         res = run_table4(a.out, sc, tier=a.tier, **opts)
-        line = ", ".join(f"{c} {s}: {res[c][s]:.2f} %" for c in ("highway", "urban") for s in ("dual_inverter", "conventional"))
+        line = ", ".join(f"{c} {s}: " + ("undefined" if res[c].get(s) is None else f"{res[c][s]:.2f} %")
+                         for c in ("highway", "urban") for s in ("dual_inverter", "conventional") if s in res[c])
+        if a.tier == "switching":
+            span = "whole cycles" if res["whole_cycles"] else f"first {res['t_end_s']:g} s"
+            line += f" at switching level ({span}; {res['wall_s']:.0f} s)"
     else:
         from .studies import run_fig7
 
@@ -342,21 +357,9 @@ def _cmd_study(a):
 def _analytic_over(sc, cycle, system, t_end):
     """Eq. 19 of the analytic tier over [0, t_end] of the cycle (the window the switching
     run covered; the whole cycle's value beside a part of it compared unlike things)."""
-    from ._errors import ScenarioError
-    from .studies import run_cycle
-    from .vehicle import DriveCycle
+    from .studies._table4_switching import analytic_over
 
-    cyc = sc.cycle(cycle)
-    if t_end < cyc.t[-1]:
-        keep = cyc.t <= t_end + 1e-9
-        if keep.sum() < 2:  # (less than one of the schedule's intervals)
-            return None, [float(cyc.t[0]), float(cyc.t[0])]
-        cyc = DriveCycle(f"{cyc.name} [0, {t_end:g} s]", cyc.t[keep], cyc.v[keep])
-    try:
-        eta = run_cycle(sc, cyc).efficiency(system)["eta"]
-    except ScenarioError:  # (a window that never moves, or brakes more than it drives)
-        eta = None
-    return eta, [float(cyc.t[0]), float(cyc.t[-1])]
+    return analytic_over(sc, cycle, system, t_end)
 
 
 def _analytic_text(eta, window, t_end):

@@ -118,11 +118,17 @@ def run_table4(out_dir, scenario: Scenario | None = None, tier: str = "analytic"
         Output folder (created).
     scenario : Scenario, optional
         Default: the bundled paper scenario.
-    tier : {"analytic", "loss_map"}
+    tier : {"analytic", "loss_map", "switching"}
         ``"loss_map"``: tier (b), drivetrain losses from simulated loss maps beside the
         analytic tier (:func:`pwlsim.studies._lossmap.run_table4_loss_map`, which
         takes the `loss_map_options`: ``loss_map``, ``grid``, ``cache_dir``,
         ``scheduler``, ``progress``, ``settings``; its return value is documented there).
+        ``"switching"``: both drivetrains over both cycles at switching level, in
+        parallel, beside the analytic tier over the same windows
+        (:func:`pwlsim.studies._table4_switching.run_table4_switching`, which takes
+        ``t_end``, ``dt``, ``scheduler``, ``specialise``, ``systems``, ``progress``,
+        and writes ``table4_switching.json`` / ``.md``; its return value is documented
+        there).
 
     Returns
     -------
@@ -137,10 +143,15 @@ def run_table4(out_dir, scenario: Scenario | None = None, tier: str = "analytic"
         from ._lossmap import run_table4_loss_map
 
         return run_table4_loss_map(out_dir, load_scenario() if scenario is None else scenario, **loss_map_options)
+    if tier == "switching":
+        from ._table4_switching import run_table4_switching
+
+        return run_table4_switching(out_dir, scenario, **loss_map_options)
     if tier != "analytic":
-        raise ParameterError(f"run_table4: tier must be 'analytic' or 'loss_map', got {tier!r}")
+        raise ParameterError(f"run_table4: tier must be 'analytic', 'loss_map' or 'switching', got {tier!r}")
     if loss_map_options:
-        raise ParameterError(f"run_table4: {sorted(loss_map_options)[0]!r} applies only to tier='loss_map'")
+        raise ParameterError(f"run_table4: {sorted(loss_map_options)[0]!r} applies only to tier='loss_map' "
+                             "or 'switching'")
     sc = load_scenario() if scenario is None else scenario
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -100,8 +100,12 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end" in err[0]
     assert main(["cycle-switching", "highway", "--system", "dual_inverter", "--t-end", "0.5", "--out", str(out)]) == 0
-    res = json.loads((out / "cycle_switching_highway_dual_inverter.json").read_text())
-    assert res["system"] == "dual_inverter" and "(dual_inverter)" in capsys.readouterr().out
+    text = (out / "cycle_switching_highway_dual_inverter.json").read_text()
+    res = json.loads(text)
+    line = capsys.readouterr().out
+    assert res["system"] == "dual_inverter" and "(dual_inverter)" in line
+    # the first half second drives nothing and loses nothing: eq. 19 is 0 / 0, said so (was NaN)
+    assert res["eta_eq19"]["eta"] is None and "NaN" not in text and "eta (eq. 19) undefined (0 / 0" in line
     with pytest.raises(SystemExit) as e:
         main(["cycle-switching", "moon"])
     assert e.value.code == 2

@@ -372,6 +372,10 @@ def _analytic_text(eta, window, t_end):
     return f"{100 * eta:.2f} % analytic tier over {span}"
 
 
+def _eta_text(eta):
+    return "undefined (0 / 0: nothing delivered or lost over the window)" if eta is None else f"{100 * eta:.2f} %"
+
+
 def _cmd_cycle_switching(a):
     from .scenario import load_scenario
     from .studies._cycle_switching import run_cycle_switching
@@ -389,7 +393,7 @@ def _cmd_cycle_switching(a):
         print(_json(res))
     else:
         print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
-              f"eta (eq. 19) {100 * res['eta_eq19']['eta']:.2f} % switching level, "
+              f"eta (eq. 19) {_eta_text(res['eta_eq19']['eta'])} switching level, "
               + _analytic_text(res["eta_analytic_tier"], res["analytic_tier_window_s"], res["t_end_s"]))
     return 0
 

@@ -340,8 +340,10 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     Returns
     -------
     dict
-        Efficiency by eq. (19) (the scenario's readings), energies [J] by
-        converter and category, tracking errors, kernel statistics, wall time.
+        Efficiency by eq. (19) (the scenario's readings; ``eta_eq19["eta"]`` is None
+        where eq. 19 is 0 / 0 over the window, as before the vehicle moves with no
+        loss), energies [J] by converter and category, tracking errors, kernel
+        statistics, wall time.
     """
     pulse_inhibit = sc.switching_model.pulse_inhibit if pulse_inhibit is None else bool(pulse_inhibit)
     cyc, t, rpm, T, P_ac_cycle, i_d, i_q = cycle_references(sc, cycle)
@@ -429,6 +431,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     P_ac, P_loss, P_cu = E_mech / t_bin, E_loss / t_bin, E_cu / t_bin
     eta = eq19_efficiency(P_ac, P_ac + P_loss, P_loss, P_cu, w, sc.readings.copper_in_eq19,
                           sc.readings.braking_output)
+    if not np.isfinite(eta["eta"]):  # 0 / 0: nothing delivered and nothing lost over the window
+        eta["eta"] = None
     # tracking: mechanical power of the run vs the schedule's (1 Hz, interpolated to bin centres)
     tc = t_bin * (np.arange(n_bins) + 0.5)
     P_ref = np.interp(tc, t, P_ac_cycle)

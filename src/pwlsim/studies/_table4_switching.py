@@ -220,8 +220,8 @@ def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=Non
         eta_sw[c], eta_an[c], windows[c] = {}, {}, {}
         for s in systems:
             r = runs[(c, s)]
-            e = r["eta_eq19"]["eta"]  # (NaN where eq. 19's denominator is zero: nothing driven)
-            eta_sw[c][s] = 100.0 * e if math.isfinite(e) else None
+            e = r["eta_eq19"]["eta"]  # (None where eq. 19 is 0 / 0: nothing driven)
+            eta_sw[c][s] = None if e is None else 100.0 * e
             e, w = analytic_over(sc, c, s, r["t_end_s"])
             eta_an[c][s] = None if e is None else 100.0 * e
             windows[c][s] = w

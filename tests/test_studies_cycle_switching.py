@@ -93,9 +93,9 @@ def test_cli_writes_the_json_and_refuses_bad_input(tmp_path, capsys):
     assert main(["cycle-switching", "highway", "--t-end", "1.0", "--out", str(out)]) == 0
     res = json.loads((out / "cycle_switching_highway.json").read_text())
     assert res["t_end_s"] == pytest.approx(1.0) and res["system"] == "conventional"
-    # HWFET's first second does not move: no analytic tier over it (it printed the whole
-    # cycle's value beside the window's)
-    assert "no analytic tier over [0, 1] s of the schedule" in capsys.readouterr().out and res["eta_analytic_tier"] is None
+    # HWFET's first second does not move, but the boost charges the battery: eq. 19 is 0 in
+    # both tiers over [0, 1] s (it printed the whole cycle's value beside the window's)
+    assert "0.00 % analytic tier over [0, 1] s" in capsys.readouterr().out and res["eta_analytic_tier"] == 0.0
     assert main(["cycle-switching", "highway", "--t-end", "99999", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "t_end" in err[0]
@@ -189,28 +189,41 @@ def test_switching_sink_books_as_extract_losses_does():
 
 def test_the_analytic_tier_beside_a_partial_run_covers_the_same_window():
     """cycle-switching --t-end 120 put the whole HWFET's analytic eq. 19 (94.93 %) beside
-    the first 120 s of the switching run (94.03 %); over the same 120 s it is 93.86 %."""
+    the first 120 s of the switching run (94.03 %); over the same 120 s it is 93.86 %.
+    Session 27's review: a run of 5.5 s (t_end 5.55, whole 0.1 s bins) had the analytic
+    tier over [0, 5] beside it (3.5 pp apart); now the window is the run's."""
     from pwlsim.cli import _analytic_over
     from pwlsim.studies import run_cycle
+    from pwlsim.studies._cycle import eq19_efficiency, time_weights
     from pwlsim.vehicle import DriveCycle
 
     sc = load_scenario()
     cyc = sc.cycle("highway")
+    whole_run = run_cycle(sc, "highway")
+    whole = whole_run.efficiency("conventional")["eta"]
+    assert _analytic_over(sc, "highway", "conventional", float(cyc.t[-1])) == (whole, [0.0, float(cyc.t[-1])])
     eta, win = _analytic_over(sc, "highway", "conventional", 120.0)
-    keep = cyc.t <= 120.0
-    ref = run_cycle(sc, DriveCycle("part", cyc.t[keep], cyc.v[keep])).efficiency("conventional")["eta"]
-    assert win == [0.0, 120.0] and eta == pytest.approx(ref, rel=1e-12)
-    whole = run_cycle(sc, "highway").efficiency("conventional")["eta"]
-    assert abs(eta - whole) > 5e-3  # (the whole cycle's value is another number)
-    assert _analytic_over(sc, "highway", "conventional", float(cyc.t[-1]))[0] == pytest.approx(whole, rel=1e-12)
+    S, k = whole_run.systems["conventional"], cyc.t <= 120.0
+    ref = eq19_efficiency(whole_run.P_ac[k], S.P_dc[k], S.P_loss[k], S.P_cu[k], time_weights(cyc.t[k]),
+                          sc.readings.copper_in_eq19, sc.readings.braking_output)["eta"]
+    assert win == [0.0, 120.0] and eta == ref and abs(eta - whole) > 5e-3
+    # the schedule cut at 120 s and run again (the previous method: the last sample's
+    # acceleration one-sided) differs by the end effect only
+    cut = run_cycle(sc, DriveCycle("part", cyc.t[k], cyc.v[k])).efficiency("conventional")["eta"]
+    assert abs(eta - cut) < 2e-4
+    # between two samples: the window ends where the run ends, not at the sample before
+    e55, w55 = _analytic_over(sc, "highway", "conventional", 5.5)
+    e5, e6 = (_analytic_over(sc, "highway", "conventional", x)[0] for x in (5.0, 6.0))
+    assert w55 == [0.0, 5.5] and min(e5, e6) < e55 < max(e5, e6)
 
 
 def test_the_analytic_window_text_names_the_span():
-    """--t-end 20.5 printed 'over the same 20 s'; a run shorter than a schedule interval
-    printed 'eq. 19 undefined' (review)."""
+    """--t-end 20.5 printed 'over the same 20 s' (review); a window with nothing delivered
+    and nothing lost says so."""
     from pwlsim.cli import _analytic_over, _analytic_text
 
     sc = load_scenario()
-    eta, win = _analytic_over(sc, "highway", "conventional", 0.5)
-    assert eta is None and "shorter than one interval of the schedule" in _analytic_text(eta, win, 0.5)
-    assert _analytic_text(0.9386, [0.0, 20.0], 20.5) == "93.86 % analytic tier over [0, 20] s of the schedule (the run: 20.5 s)"
+    eta, win = _analytic_over(sc, "highway", "dual_inverter", 0.5)
+    assert eta is None and win == [0.0, 0.5]
+    assert _analytic_text(eta, win, 0.5) == "no analytic tier over [0, 0.5] s (eq. 19 is 0 / 0 there: nothing delivered or lost)"
+    assert _analytic_text(0.9386, [0.0, 20.5], 20.5) == "93.86 % analytic tier over [0, 20.5] s"

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from pwlsim import ParameterError, SimulationError
+from pwlsim import ParameterError, PwlsimError, SimulationError
 from pwlsim.scenario import load_scenario
 from pwlsim.studies import run_table4
 from pwlsim.studies._cycle_switching import run_cycle_switching
@@ -49,7 +49,9 @@ def test_a_window_where_eq19_is_undefined_says_so_instead_of_nan(sync):
     text = (out / "table4_switching.json").read_text()
     assert "NaN" not in text and json.loads(text)["urban"]["dual_inverter"] is None
     md = (out / "table4_switching.md").read_text()
-    assert "| urban | dual_inverter | 83.44 | – | – | – |" in md and "undefined over the window" in md
+    assert "| urban | dual_inverter | 83.44 | – | – | – |" in md and "is 0 / 0 over the window" in md
+    # the conventional drive stands too, but its boost charges the battery: 0 % in both tiers
+    assert res["urban"]["conventional"] == 0.0 and res["analytic_tier"]["urban"]["conventional"] == 0.0
     assert f"over the first {T_END:g} s of each cycle" in md and "| highway | conventional | 89.35 |" in md
 
 
@@ -64,16 +66,40 @@ def test_the_dask_cluster_gives_the_same_numbers(sc, sync, tmp_path):
     assert (tmp_path / "table4_switching.md").exists()
 
 
+def test_a_window_between_schedule_samples_has_the_analytic_tier_over_the_run(sc, tmp_path):
+    """Session 27's review: t_end 5.55 s ran 5.5 s (whole 0.1 s bins) beside the analytic
+    tier over [0, 5] s, 3.1-3.5 pp apart (over 5 s: -0.04 / +0.07 pp)."""
+    res = run_table4_switching(tmp_path, sc, t_end=5.55, scheduler="synchronous")
+    assert res["t_end_s"] == pytest.approx(5.5, abs=1e-12) and res["t_end_requested_s"] == 5.55
+    for s in ("conventional", "dual_inverter"):
+        assert res["analytic_tier_window_s"]["highway"][s] == [0.0, res["t_end_s"]]
+        assert abs(res["highway"][s] - res["analytic_tier"]["highway"][s]) < 0.5
+    assert "over the first 5.5 s of each cycle" in (tmp_path / "table4_switching.md").read_text()
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"t_end": 0.0}, "t_end"), ({"t_end": 800.0}, "t_end"), ({"t_end": "long"}, "t_end"),
+    ({"t_end": True}, "t_end"), ({"t_end": 0.04}, "averaging bin"),
     ({"dt": 0.0}, "dt"), ({"dt": "x"}, "dt"), ({"systems": ("tram",)}, "systems"),
-    ({"systems": ()}, "systems"), ({"specialise": "yes"}, "specialise"), ({"scheduler": 42}, "scheduler"),
+    ({"systems": ()}, "systems"), ({"systems": None}, "systems"), ({"systems": 5}, "systems"),
+    ({"specialise": "yes"}, "specialise"), ({"scheduler": 42}, "scheduler"), ({"scheduler": "bogus"}, "scheduler"),
+    ({"scheduler": "tcp://host"}, "scheduler"),
 ])
 def test_bad_input_names_the_parameter_and_writes_nothing(sc, tmp_path, kw, match):
     out = tmp_path / "out"
     with pytest.raises(ParameterError, match=match):
         run_table4_switching(out, sc, **{"t_end": 1.0, "scheduler": "synchronous", **kw})
     assert not out.exists()
+
+
+def test_options_of_other_tiers_and_unwritable_outputs_are_refused_before_any_run(sc, tmp_path):
+    with pytest.raises(ParameterError, match="'grid' is not an option of tier='switching'"):
+        run_table4(tmp_path / "a", sc, tier="switching", grid={})
+    out = tmp_path / "b"
+    (out / "table4_switching.md").mkdir(parents=True)  # (the review: JSON written, then the .md failed)
+    with pytest.raises(PwlsimError, match="table4_switching.md"):
+        run_table4_switching(out, sc, t_end=1.0, scheduler="synchronous")
+    assert sorted(p.name for p in out.iterdir()) == ["table4_switching.md"]
 
 
 def test_a_failed_run_names_it_and_writes_no_file(sc, tmp_path, monkeypatch):
@@ -100,10 +126,13 @@ def test_cli(tmp_path, capsys):
     assert "highway conventional:" in line and "urban dual_inverter: undefined" in line and "(first 2 s;" in line
     assert json.loads((out / "table4_switching.json").read_text())["t_end_s"] == 2.0
     for args, word in ((["--t-end", "2"], "--t-end"), (["--dt", "1e-6"], "--dt"),
-                       (["--tier", "switching", "--t-end", "800"], "t_end")):
+                       (["--tier", "switching", "--t-end", "800"], "t_end"),
+                       (["--tier", "switching", "--dt", "0.02"], "dt"),
+                       (["--tier", "switching", "--scheduler", "bogus"], "scheduler")):
         assert main(["table4", *args, "--out", str(tmp_path / "x")]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and word in err[0]
+        assert not (tmp_path / "x").exists()  # (refused before the output directory is made)
     with pytest.raises(SystemExit) as e:  # (argparse: not a positive number)
         main(["table4", "--tier", "switching", "--t-end", "0", "--out", str(tmp_path / "y")])
     assert e.value.code == 2 and not (tmp_path / "y").exists()

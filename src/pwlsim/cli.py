@@ -312,6 +312,15 @@ def _cmd_study(a):
     from .scenario import load_scenario
 
     sc = load_scenario(a.scenario)
+    if a.cmd == "table4":  # (the options checked before the output directory is made)
+        if a.scheduler and a.tier == "analytic":
+            raise PwlsimError("--scheduler applies only to --tier loss_map or switching")
+        if (a.t_end is not None or a.dt is not None) and a.tier != "switching":
+            raise PwlsimError(f"{'--t-end' if a.t_end is not None else '--dt'} applies only to --tier switching")
+        if a.tier == "switching":
+            from .studies._table4_switching import check_options
+
+            check_options(sc, t_end=a.t_end, dt=25e-6 if a.dt is None else a.dt, scheduler=a.scheduler)
     _make_out_dir(a.out)
     if a.cmd == "fig5":
         from .studies import run_fig5
@@ -329,10 +338,6 @@ def _cmd_study(a):
     elif a.cmd == "table4":
         from .studies import run_table4
 
-        if a.scheduler and a.tier == "analytic":
-            raise PwlsimError("--scheduler applies only to --tier loss_map or switching")
-        if (a.t_end is not None or a.dt is not None) and a.tier != "switching":
-            raise PwlsimError(f"{'--t-end' if a.t_end is not None else '--dt'} applies only to --tier switching")
         opts = {"scheduler": a.scheduler, "progress": sys.stderr.isatty()} if a.tier != "analytic" else {}
         if a.tier == "switching":
             opts.update(t_end=a.t_end, **({} if a.dt is None else {"dt": a.dt}))
@@ -340,7 +345,7 @@ def _cmd_study(a):
         line = ", ".join(f"{c} {s}: " + ("undefined" if res[c].get(s) is None else f"{res[c][s]:.2f} %")
                          for c in ("highway", "urban") for s in ("dual_inverter", "conventional") if s in res[c])
         if a.tier == "switching":
-            span = "whole cycles" if res["whole_cycles"] else f"first {res['t_end_s']:g} s"
+            span = "whole cycles" if res["whole_cycles"] else f"first {res['t_end_s']:.10g} s"
             line += f" at switching level ({span}; {res['wall_s']:.0f} s)"
     else:
         from .studies import run_fig7
@@ -363,12 +368,10 @@ def _analytic_over(sc, cycle, system, t_end):
 
 
 def _analytic_text(eta, window, t_end):
-    """The analytic tier's part of cycle-switching's line."""
-    if window[1] <= window[0]:
-        return "no analytic tier: the run is shorter than one interval of the schedule"
-    span = f"[{window[0]:g}, {window[1]:g}] s of the schedule" + (f" (the run: {t_end:g} s)" if window[1] != t_end else "")
+    """The analytic tier's part of cycle-switching's line (`window`: the run's, [0, t_end])."""
+    span = f"[{window[0]:g}, {window[1]:.10g}] s"
     if eta is None:
-        return f"no analytic tier over {span} (eq. 19 is undefined there: no distance, or more braking than driving)"
+        return f"no analytic tier over {span} (eq. 19 is 0 / 0 there: nothing delivered or lost)"
     return f"{100 * eta:.2f} % analytic tier over {span}"
 
 

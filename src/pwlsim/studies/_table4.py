@@ -146,6 +146,10 @@ def run_table4(out_dir, scenario: Scenario | None = None, tier: str = "analytic"
     if tier == "switching":
         from ._table4_switching import run_table4_switching
 
+        bad = sorted(set(loss_map_options) - {"t_end", "dt", "scheduler", "specialise", "systems", "progress"})
+        if bad:
+            raise ParameterError(f"run_table4: {bad[0]!r} is not an option of tier='switching' (t_end, dt, "
+                                 "scheduler, specialise, systems, progress)")
         return run_table4_switching(out_dir, scenario, **loss_map_options)
     if tier != "analytic":
         raise ParameterError(f"run_table4: tier must be 'analytic', 'loss_map' or 'switching', got {tier!r}")

@@ -23,44 +23,56 @@ import os
 import time
 from pathlib import Path
 
-from .._atomic import write_json_atomic, write_text_atomic
+from .._atomic import check_output_file, write_json_atomic, write_text_atomic
 from .._errors import ParameterError, ScenarioError, SimulationError
 from ..scenario import Scenario, load_scenario
 from ._cycle import SYSTEMS
 
-__all__ = ["run_table4_switching", "analytic_over", "CYCLES_SWITCHING"]
+__all__ = ["run_table4_switching", "check_options", "analytic_over", "CYCLES_SWITCHING"]
 
 #: The cycles of Table 4, in the order the runs are submitted (longest first).
 CYCLES_SWITCHING = ("urban", "highway")
 
 
 def analytic_over(sc: Scenario, cycle: str, system: str, t_end: float):
-    """Eq. (19) of the analytic tier over ``[0, t_end]`` of the cycle's schedule.
+    """Eq. (19) of the analytic tier over ``[0, t_end]`` of the cycle.
 
-    The window a switching-level run covered: the whole cycle's value beside a part of
-    it would compare unlike things.
+    The window a switching-level run covered (the whole cycle's value beside a part of
+    it would compare unlike things). The analytic tier runs over the whole cycle, as the
+    switching run's references come from the whole cycle (the accelerations at the
+    window's end are those of the whole schedule, and the supervisor is causal), and
+    eq. (19) integrates its per-sample powers over the window: the schedule's samples
+    before ``t_end`` and the powers interpolated linearly at ``t_end`` (the trapezoidal
+    weights of the tier, on that grid). At the cycle's end it is the whole cycle's value.
 
     Returns
     -------
     (float or None, [float, float])
-        The efficiency (None where eq. 19 is undefined over the window: less than one
-        interval of the schedule, no distance, or more braking than driving) and the
-        window [s] of the schedule it covers.
+        The efficiency (None where eq. 19 is 0 / 0 over the window, nothing delivered and
+        nothing lost, or where the analytic tier cannot run the cycle: one that never
+        moves) and the window [s] it covers.
     """
-    from ..vehicle import DriveCycle
-    from ._cycle import run_cycle
+    import numpy as np
+
+    from ._cycle import eq19_efficiency, run_cycle, time_weights
 
     cyc = sc.cycle(cycle)
-    if t_end < cyc.t[-1]:
-        keep = cyc.t <= t_end + 1e-9
-        if keep.sum() < 2:  # (less than one of the schedule's intervals)
-            return None, [float(cyc.t[0]), float(cyc.t[0])]
-        cyc = DriveCycle(f"{cyc.name} [0, {t_end:g} s]", cyc.t[keep], cyc.v[keep])
+    t = np.asarray(cyc.t, dtype=float)
+    t_end = float(min(t_end, t[-1]))
     try:
-        eta = run_cycle(sc, cyc).efficiency(system)["eta"]
-    except ScenarioError:  # (a window that never moves, or brakes more than it drives)
-        eta = None
-    return eta, [float(cyc.t[0]), float(cyc.t[-1])]
+        r = run_cycle(sc, cyc)
+    except ScenarioError:  # (a cycle that never moves)
+        return None, [float(t[0]), t_end]
+    S = r.systems[system]
+    powers = (r.P_ac, S.P_dc, S.P_loss, S.P_cu)
+    if t_end >= t[-1]:
+        tw, pw = t, powers
+    else:
+        keep = t < t_end
+        tw = np.append(t[keep], t_end)
+        pw = tuple(np.append(np.asarray(p, dtype=float)[keep], np.interp(t_end, t, p)) for p in powers)
+    eta = eq19_efficiency(*pw, time_weights(tw), r.readings.copper_in_eq19, r.readings.braking_output)["eta"]
+    return (float(eta) if math.isfinite(eta) else None), [float(t[0]), t_end]
 
 
 def cycle_task(task: dict) -> dict:
@@ -80,6 +92,73 @@ def cycle_task(task: dict) -> dict:
     res["worker_pid"] = os.getpid()
     res["task_wall_s"] = time.perf_counter() - t0
     return res
+
+
+def check_options(sc, t_end=None, dt=25e-6, scheduler=None, specialise=None, systems=SYSTEMS):
+    """Validate :func:`run_table4_switching`'s options before anything is run or written.
+
+    Returns ``(t_end, dt, systems)`` normalised (floats, a tuple).
+
+    Raises
+    ------
+    ParameterError
+        Naming the option: `t_end` outside (0, the shorter cycle] or below one 0.1 s
+        averaging bin, `dt`, `systems`, `specialise`, or a `scheduler` that is not None,
+        ``"synchronous"``, a well-formed address or a ``distributed.Client``.
+    """
+    where = "run_table4_switching"
+    if not isinstance(sc, Scenario):
+        raise ParameterError(f"{where}: scenario must be a Scenario, got {type(sc).__name__}")
+    if isinstance(systems, str):
+        systems = (systems,)
+    try:
+        systems = tuple(systems)
+    except TypeError:
+        raise ParameterError(f"{where}: systems must be a sequence of names from {list(SYSTEMS)}, "
+                             f"got {systems!r}") from None
+    if not systems or any(s not in SYSTEMS for s in systems) or len(set(systems)) != len(systems):
+        raise ParameterError(f"{where}: systems must be distinct names from {list(SYSTEMS)}, got {systems!r}")
+    if isinstance(dt, bool):
+        raise ParameterError(f"{where}: dt must be a step in seconds, got {dt!r}")
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{where}: dt must be a step in seconds, got {dt!r}") from None
+    if not 0.0 < dt < 1e-2:
+        raise ParameterError(f"{where}: dt must be in (0, 10 ms) s, got {dt!r}")
+    shortest = min(float(sc.cycle(c).t[-1]) for c in CYCLES_SWITCHING)
+    if t_end is not None:
+        if isinstance(t_end, bool):
+            raise ParameterError(f"{where}: t_end must be a number of seconds, got {t_end!r}")
+        try:
+            t_end = float(t_end)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{where}: t_end must be a number of seconds, got {t_end!r}") from None
+        t_bin = max(1, int(round(0.1 / dt))) * dt  # (run_cycle_switching's averaging bin)
+        if not 0.0 < t_end <= shortest:
+            raise ParameterError(f"{where}: t_end must be in (0, {shortest:g}] s (the shorter cycle), got {t_end!r}")
+        if int(round(t_end / t_bin)) < 1:
+            raise ParameterError(f"{where}: t_end = {t_end:g} s is shorter than one averaging bin ({t_bin:g} s)")
+    if specialise is not None and not isinstance(specialise, bool):
+        raise ParameterError(f"{where}: specialise must be True, False or None, got {specialise!r}")
+    if scheduler is not None and scheduler != "synchronous":
+        if isinstance(scheduler, str):
+            from distributed.comm.addressing import parse_address, parse_host_port
+
+            try:
+                proto, loc = parse_address(scheduler)
+                if proto in ("tcp", "tls"):
+                    parse_host_port(loc)
+            except ValueError as exc:
+                raise ParameterError(f"{where}: scheduler {scheduler!r} is not an address such as "
+                                     f"'tcp://host:8786' ({exc})") from None
+        else:
+            from distributed import Client
+
+            if not isinstance(scheduler, Client):
+                raise ParameterError(f"{where}: scheduler must be None, 'synchronous', an address such as "
+                                     f"'tcp://host:8786' or a distributed.Client, got {scheduler!r}")
+    return t_end, dt, systems
 
 
 def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=None, dt=25e-6, scheduler=None,
@@ -133,37 +212,14 @@ def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=Non
 
     t_start = time.perf_counter()
     sc = load_scenario() if scenario is None else scenario
-    if not isinstance(sc, Scenario):
-        raise ParameterError(f"run_table4_switching: scenario must be a Scenario, got {type(sc).__name__}")
-    systems = tuple(systems) if not isinstance(systems, str) else (systems,)
-    if not systems or any(s not in SYSTEMS for s in systems) or len(set(systems)) != len(systems):
-        raise ParameterError(f"run_table4_switching: systems must be distinct names from {list(SYSTEMS)}, "
-                             f"got {systems!r}")
+    t_end, dt, systems = check_options(sc, t_end=t_end, dt=dt, scheduler=scheduler, specialise=specialise,
+                                       systems=systems)
     lengths = {c: float(sc.cycle(c).t[-1]) for c in CYCLES_SWITCHING}
-    if t_end is not None:
-        try:
-            t_end = float(t_end)
-        except (TypeError, ValueError):
-            raise ParameterError(f"run_table4_switching: t_end must be a number of seconds, got {t_end!r}") from None
-        if not 0.0 < t_end <= min(lengths.values()):
-            raise ParameterError(f"run_table4_switching: t_end must be in (0, {min(lengths.values()):g}] s "
-                                 f"(the shorter cycle), got {t_end!r}")
-    try:
-        dt = float(dt)
-    except (TypeError, ValueError):
-        raise ParameterError(f"run_table4_switching: dt must be a step in seconds, got {dt!r}") from None
-    if not 0.0 < dt < 1e-2:
-        raise ParameterError(f"run_table4_switching: dt must be in (0, 10 ms) s, got {dt!r}")
-    if specialise is not None and not isinstance(specialise, bool):
-        raise ParameterError(f"run_table4_switching: specialise must be True, False or None, got {specialise!r}")
-    if scheduler is not None and not isinstance(scheduler, str):
-        from distributed import Client
-
-        if not isinstance(scheduler, Client):
-            raise ParameterError(f"run_table4_switching: scheduler must be None, 'synchronous', an address such as "
-                                 f"'tcp://host:8786' or a distributed.Client, got {scheduler!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    paths = out / "table4_switching.json", out / "table4_switching.md"
+    for path in paths:  # (before minutes of runs, not after them)
+        check_output_file(path)
 
     doc, sc_hash = _scenario_doc_and_hash(sc)
     tasks = [{"scenario_doc": doc, "scenario_hash": sc_hash, "cycle": c, "system": s, "dt": dt, "t_end": t_end,
@@ -230,22 +286,25 @@ def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=Non
                                            else eta_sw[c]["dual_inverter"] - eta_sw[c]["conventional"]),
                        "analytic_tier": (None if None in (eta_an[c]["dual_inverter"], eta_an[c]["conventional"])
                                          else eta_an[c]["dual_inverter"] - eta_an[c]["conventional"]),
-                       "paper": PAPER_TABLE4[c]["dual_inverter"] - PAPER_TABLE4[c]["conventional"]}
+                       "paper": round(PAPER_TABLE4[c]["dual_inverter"] - PAPER_TABLE4[c]["conventional"], 2)}
                    for c in ("highway", "urban")} if both else None
     result = {
         "tier": "switching_level",
         "highway": eta_sw["highway"], "urban": eta_sw["urban"],
         "analytic_tier": eta_an, "analytic_tier_window_s": windows, "paper": PAPER_TABLE4,
         "improvement_pp": improvement,
-        "t_end_s": t_end, "whole_cycles": t_end is None, "cycle_length_s": lengths, "dt_s": dt,
+        # the window simulated: t_end rounded to whole averaging bins (run_cycle_switching)
+        "t_end_s": None if t_end is None else runs[(CYCLES_SWITCHING[0], systems[0])]["t_end_s"],
+        "t_end_requested_s": t_end, "whole_cycles": t_end is None, "cycle_length_s": lengths, "dt_s": dt,
         "scheduler": sched_label, "wall_s": time.perf_counter() - t_start,
         "sum_of_run_walls_s": sum(r["task_wall_s"] for r in runs.values()),
         # (JSON has no NaN: eq. 19 over a window with nothing driven is None, as above)
         "runs": {f"{c}/{s}": _finite_or_none(runs[(c, s)]) for c in ("highway", "urban") for s in systems},
         "assumptions": sc.assumptions(),
     }
-    write_json_atomic(out / "table4_switching.json", result, indent=1, default=float)
-    write_text_atomic(out / "table4_switching.md", _markdown(result, systems))
+    text = _markdown(result, systems)  # (both rendered before either is written)
+    write_json_atomic(paths[0], result, indent=1, default=float)
+    write_text_atomic(paths[1], text)
     return result
 
 
@@ -266,7 +325,7 @@ def _pct(x):
 
 def _markdown(res, systems) -> str:
     win = ("the whole cycles" if res["whole_cycles"]
-           else f"the first {res['t_end_s']:g} s of each cycle (the analytic tier over the same window of the schedule; "
+           else f"the first {res['t_end_s']:.10g} s of each cycle (the analytic tier over the same window; "
                 "not the paper's whole-cycle numbers)")
     lines = [
         "# Table 4 at switching level",
@@ -291,9 +350,11 @@ def _markdown(res, systems) -> str:
             im = res["improvement_pp"][c]
             lines.append(f"| {c} | {im['paper']:.2f} | {_pct(im['analytic_tier'])} | {_pct(im['switching_level'])} |")
     if any(v is None for c in ("highway", "urban") for v in list(res[c].values()) + list(res["analytic_tier"][c].values())):
-        lines += ["", "–: eq. (19) is undefined over the window (no energy delivered to the wheels: the vehicle has "
-                      "not moved yet, or brakes more than it drives)."]
+        lines += ["", "–: eq. (19) is 0 / 0 over the window (nothing delivered to the wheels and nothing lost: the "
+                      "vehicle has not moved yet). Where the vehicle stands but a converter loses energy (the FC "
+                      "charging the battery through the boost), eq. (19) is 0 %."]
     lines += ["", f"Scheduler: {res['scheduler']}; the call took {res['wall_s']:.0f} s, the runs "
-                  f"{res['sum_of_run_walls_s']:.0f} s together (each run's wall above is its kernel run; "
-                  "compilation and set-up are in the call's time).", ""]
+                  f"{res['sum_of_run_walls_s']:.0f} s together (a run's wall above is its simulation, including "
+                  "the kernel's compilation where its worker compiled it first; the workers' start and set-up "
+                  "are in the call's time).", ""]
     return "\n".join(lines)

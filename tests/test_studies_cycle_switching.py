@@ -227,3 +227,13 @@ def test_the_analytic_window_text_names_the_span():
     assert eta is None and win == [0.0, 0.5]
     assert _analytic_text(eta, win, 0.5) == "no analytic tier over [0, 0.5] s (eq. 19 is 0 / 0 there: nothing delivered or lost)"
     assert _analytic_text(0.9386, [0.0, 20.5], 20.5) == "93.86 % analytic tier over [0, 20.5] s"
+
+
+def test_averaging_bins_that_do_not_divide_the_cycle_stop_before_its_end(sc, tmp_path):
+    """Session 27's review: n_bins = round(T / t_bin) ran past the schedule where the bins do
+    not divide it (dt = 3e-5 s: the HWFET to 765.02 s). A 10 s cycle at dt = 1.3 ms
+    (bins of 77 steps, 0.1001 s): 99 bins, 9.9099 s, not 100 (10.01 s)."""
+    p = tmp_path / "ten.csv"
+    p.write_text("time_s,speed_kmh\n" + "".join(f"{k},{min(k, 5) * 4.0}\n" for k in range(11)))
+    r = run_cycle_switching(sc, str(p), dt=1.3e-3)
+    assert r["t_end_s"] == pytest.approx(99 * 77 * 1.3e-3, rel=1e-12) and r["t_end_s"] <= 10.0

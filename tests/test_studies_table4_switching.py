@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from pwlsim import ParameterError, PwlsimError, SimulationError
@@ -83,7 +84,9 @@ def test_a_window_between_schedule_samples_has_the_analytic_tier_over_the_run(sc
     ({"dt": 0.0}, "dt"), ({"dt": "x"}, "dt"), ({"systems": ("tram",)}, "systems"),
     ({"systems": ()}, "systems"), ({"systems": None}, "systems"), ({"systems": 5}, "systems"),
     ({"specialise": "yes"}, "specialise"), ({"scheduler": 42}, "scheduler"), ({"scheduler": "bogus"}, "scheduler"),
-    ({"scheduler": "tcp://host"}, "scheduler"),
+    ({"scheduler": "tcp://host"}, "scheduler"), ({"scheduler": "foo://bar"}, "scheduler"),
+    ({"scheduler": "tls://h:1"}, "scheduler"), ({"scheduler": "tcp://127.0.0.1:99999"}, "scheduler"),
+    ({"scheduler": "inproc://x"}, "scheduler"), ({"t_end": np.True_}, "t_end"),
 ])
 def test_bad_input_names_the_parameter_and_writes_nothing(sc, tmp_path, kw, match):
     out = tmp_path / "out"

@@ -395,7 +395,7 @@ def _cmd_cycle_switching(a):
     if a.json:
         print(_json(res))
     else:
-        print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.0f} s simulated in {res['wall_s']:.0f} s, "
+        print(f"cycle-switching {a.cycle} ({a.system}) -> {path}: {res['t_end_s']:.10g} s simulated in {res['wall_s']:.0f} s, "
               f"eta (eq. 19) {_eta_text(res['eta_eq19']['eta'])} switching level, "
               + _analytic_text(res["eta_analytic_tier"], res["analytic_tier_window_s"], res["t_end_s"]))
     return 0

@@ -359,6 +359,8 @@ def run_cycle_switching(sc, cycle="highway", dt=25e-6, t_end=None, t_bin=0.1, f_
     dec = max(1, int(round(t_bin / dt)))
     t_bin = dec * dt
     n_bins = int(round(t_end / t_bin))
+    if n_bins * t_bin > T_cyc * (1.0 + 1e-12):  # (bins that do not divide the cycle: not past its end)
+        n_bins -= 1
     if n_bins < 1:
         raise ScenarioError(f"run_cycle_switching: t_end = {t_end} s is shorter than one averaging bin t_bin = {t_bin} s")
     t_end = n_bins * t_bin

@@ -45,6 +45,13 @@ def analytic_over(sc: Scenario, cycle: str, system: str, t_end: float):
     before ``t_end`` and the powers interpolated linearly at ``t_end`` (the trapezoidal
     weights of the tier, on that grid). At the cycle's end it is the whole cycle's value.
 
+    The tier's quadrature is its own: the trapezoid rule on the 1 Hz powers, where the
+    run's shaft power is the product of its linear speed and torque ramps. Over whole
+    cycles and windows of tens of seconds the difference is small (+0.08 % of the
+    mechanical energy over the HWFET's first 20 s), but over a window of a few seconds
+    after a launch it dominates (+50 % over the HWFET's first 3 s: 37.0 against 42.2 %),
+    so such windows do not compare the models.
+
     Returns
     -------
     (float or None, [float, float])
@@ -118,7 +125,9 @@ def check_options(sc, t_end=None, dt=25e-6, scheduler=None, specialise=None, sys
                              f"got {systems!r}") from None
     if not systems or any(s not in SYSTEMS for s in systems) or len(set(systems)) != len(systems):
         raise ParameterError(f"{where}: systems must be distinct names from {list(SYSTEMS)}, got {systems!r}")
-    if isinstance(dt, bool):
+    import numpy as np
+
+    if isinstance(dt, (bool, np.bool_)):
         raise ParameterError(f"{where}: dt must be a step in seconds, got {dt!r}")
     try:
         dt = float(dt)
@@ -128,7 +137,7 @@ def check_options(sc, t_end=None, dt=25e-6, scheduler=None, specialise=None, sys
         raise ParameterError(f"{where}: dt must be in (0, 10 ms) s, got {dt!r}")
     shortest = min(float(sc.cycle(c).t[-1]) for c in CYCLES_SWITCHING)
     if t_end is not None:
-        if isinstance(t_end, bool):
+        if isinstance(t_end, (bool, np.bool_)):
             raise ParameterError(f"{where}: t_end must be a number of seconds, got {t_end!r}")
         try:
             t_end = float(t_end)
@@ -139,17 +148,22 @@ def check_options(sc, t_end=None, dt=25e-6, scheduler=None, specialise=None, sys
             raise ParameterError(f"{where}: t_end must be in (0, {shortest:g}] s (the shorter cycle), got {t_end!r}")
         if int(round(t_end / t_bin)) < 1:
             raise ParameterError(f"{where}: t_end = {t_end:g} s is shorter than one averaging bin ({t_bin:g} s)")
-    if specialise is not None and not isinstance(specialise, bool):
+    if specialise is not None and not isinstance(specialise, (bool, np.bool_)):
         raise ParameterError(f"{where}: specialise must be True, False or None, got {specialise!r}")
     if scheduler is not None and scheduler != "synchronous":
         if isinstance(scheduler, str):
+            # an address this call can reach by name: tcp://host:port (another scheme, or TLS
+            # with its security, goes through a distributed.Client made by the caller)
             from distributed.comm.addressing import parse_address, parse_host_port
 
             try:
-                proto, loc = parse_address(scheduler)
-                if proto in ("tcp", "tls"):
-                    parse_host_port(loc)
-            except ValueError as exc:
+                proto, loc = parse_address(scheduler, strict=True)
+                if proto != "tcp":
+                    raise ValueError(f"scheme {proto!r}: give a distributed.Client for it")
+                host, port = parse_host_port(loc)
+                if not host or not 0 < int(port) < 65536:
+                    raise ValueError(f"port {port} outside 1-65535" if host else "no host")
+            except (ValueError, TypeError) as exc:
                 raise ParameterError(f"{where}: scheduler {scheduler!r} is not an address such as "
                                      f"'tcp://host:8786' ({exc})") from None
         else:
@@ -296,6 +310,7 @@ def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=Non
         # the window simulated: t_end rounded to whole averaging bins (run_cycle_switching)
         "t_end_s": None if t_end is None else runs[(CYCLES_SWITCHING[0], systems[0])]["t_end_s"],
         "t_end_requested_s": t_end, "whole_cycles": t_end is None, "cycle_length_s": lengths, "dt_s": dt,
+        "simulated_s": {c: runs[(c, systems[0])]["t_end_s"] for c in ("highway", "urban")},
         "scheduler": sched_label, "wall_s": time.perf_counter() - t_start,
         "sum_of_run_walls_s": sum(r["task_wall_s"] for r in runs.values()),
         # (JSON has no NaN: eq. 19 over a window with nothing driven is None, as above)
@@ -324,9 +339,14 @@ def _pct(x):
 
 
 def _markdown(res, systems) -> str:
-    win = ("the whole cycles" if res["whole_cycles"]
+    sim = res["simulated_s"]
+    short = {c: x for c, x in sim.items() if res["whole_cycles"] and x < res["cycle_length_s"][c] - 1e-9}
+    win = ("the whole cycles" + (" (to whole 0.1 s averaging bins: " + ", ".join(f"{c} {x:.10g} s" for c, x in
+                                                                                   short.items()) + ")" if short else "")
+           if res["whole_cycles"]
            else f"the first {res['t_end_s']:.10g} s of each cycle (the analytic tier over the same window; "
-                "not the paper's whole-cycle numbers)")
+                "not the paper's whole-cycle numbers; over a few seconds after a launch the two tiers differ by the "
+                "analytic tier's trapezoid rule on 1 Hz powers, not by their models)")
     lines = [
         "# Table 4 at switching level",
         "",

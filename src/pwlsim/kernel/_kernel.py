@@ -56,7 +56,10 @@ gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate
 came on is forward-biased (:func:`_gates_only_quiet`; with dead time, the edges
 beside a conducting antiparallel diode: R1 with 1 us dead time needs 1222 instead
-of 1700 iterations. R1-R4 have no dead time; there it never fires). The phase of sinusoidal
+of 1700 iterations. R1-R4 have no dead time; there it never fires), and an instant
+whose only changes were gate edges keeps the input phasors the iteration before it
+computed at that instant (no block sample, no source's amplitude or frequency changed:
+the same values; R1: one computation per edge instant instead of two). The phase of sinusoidal
 inputs is ``theta_g(t) = theta_g(t_call) + omega_g (t - t_call)``, not a running
 sum. Nothing is allocated per call but the one-element edge counter: the caller
 passes the scratch arrays (:func:`scratch_sizes`).
@@ -861,6 +864,10 @@ def run_kernel(
     # Y1 holds the packed integrand rows at the present instant for configuration
     # ybuf_ci (-1: invalid); the next sub-step's start values are the last one's end values
     ybuf_ci = ist[I_YBUF_CI]
+    # U and u0 hold the input phasors at t, computed by the last iteration, which
+    # stopped at the same instant after applying gate edges alone (no block sample, no
+    # source changed): the next iteration would compute the same values
+    u_now = False
 
     while True:
         # (stored at every iteration start: a return inside the iteration resumes here)
@@ -880,7 +887,7 @@ def run_kernel(
             nrot = 0
         # input phasors (written out: a helper call with array arguments costs numba
         # atomic reference counting that its optimiser does not remove here)
-        for k in range(m):
+        for k in range(0 if u_now else m):
             kind = in_kind[k]
             if kind == 0:
                 U[k] = 1.0
@@ -891,6 +898,7 @@ def run_kernel(
             else:
                 U[k] = bus[np.uint64(in_signal[k])]
             u0[k] = U[k].real
+        u_now = False
 
         # ------------------------------------------------ pending consistency iteration
         if ist[I_PENDING] == 1:
@@ -1282,10 +1290,12 @@ def run_kernel(
             # apply due edges in time order: the queue's front (push_edge keeps it in
             # time order, and edges due at the same instant in the order they were pushed)
             mask = ist[I_MASK]
-            while eq[0, 0] > 0.0 and eq[1, 0] <= t + eps_t:
-                best = 1
-                g = int(eq[best, 1])
-                v = int(eq[best, 2])
+            last = int(eq[0, 0])
+            n_due = 0  # the due edges are the queue's first n_due
+            while n_due < last and eq[np.uint64(1 + n_due), 0] <= t + eps_t:
+                eu = np.uint64(1 + n_due)
+                g = int(eq[eu, 1])
+                v = int(eq[eu, 2])
                 if gate[g] != v:
                     changed_any = True
                     if g < 63:
@@ -1293,13 +1303,15 @@ def run_kernel(
                     else:
                         other_changed = True  # (no bit for it: the full iteration)
                 gate[g] = v
-                # remove it, keeping the queue's order
-                last = int(eq[0, 0])
-                for e2 in range(best, last):
-                    eq[e2, 0] = eq[e2 + 1, 0]
-                    eq[e2, 1] = eq[e2 + 1, 1]
-                    eq[e2, 2] = eq[e2 + 1, 2]
-                eq[0, 0] = last - 1
+                n_due += 1
+            if n_due > 0:
+                # remove them together (a leg's complementary pair is two), keeping the
+                # queue's order
+                for e2 in range(1, last - n_due + 1):
+                    eq[e2, 0] = eq[e2 + n_due, 0]
+                    eq[e2, 1] = eq[e2 + n_due, 1]
+                    eq[e2, 2] = eq[e2 + n_due, 2]
+                eq[0, 0] = last - n_due
             for d in range(nd):
                 if dev_kind[d] == DEV_SW:
                     if gate[dev_gate[d]] == 1:
@@ -1313,6 +1325,10 @@ def run_kernel(
                     if bus[b] != bus_b[b]:
                         changed_any = True
                         other_changed = True
+            # the next iteration is at this instant: its input phasors are the ones in U
+            # unless a block sample (the bus) or a source's amplitude or frequency changed
+            # (fast path; the general one computes them again)
+            u_now = fast == 1 and not blk_due and not other_changed
             if fast == 1 and not changed_any:
                 # no gate and no bus signal changed (e.g. an edge re-asserting a gate):
                 # the configuration stays consistent, no iteration needed

@@ -178,3 +178,45 @@ def test_the_edge_queue_stays_in_time_order_and_in_push_order_at_one_time():
         got = [(eq[i, 0], int(eq[i, 1]), int(eq[i, 2])) for i in range(1, 41)]
         assert [(g, v) for _, g, v in got] == [(g, v) for _, g, v in want]
         np.testing.assert_array_equal([t for t, _, _ in got], [t for t, _, _ in want])
+
+
+@pytest.mark.parametrize(("tc0", "m"), [(0.0, 0.8), (2.0, 1.1), (37.5, 0.3)])
+def test_spwm3_natural_edges_are_the_comparator_roots(tc0, m):
+    """Each natural-sampling edge is the instant where the reference meets the carrier,
+    to a few units in the last place of t: against bisection on the comparator written
+    here (each phase's cosine evaluated directly), from t = 0 and far from it (the
+    block's Newton rotates one cos/sin pair by a Taylor series, and its endpoints are
+    the three phases from one pair)."""
+    par = np.array([F_C, tc0, m, F_E, TH0, SPWM_NATURAL, 0.0, 0, 1, 2, 3, 4, 5, -1.0, -1.0, -1.0, 0.0])
+    st = np.zeros(5)
+    eq = np.zeros((257, 3))
+    y, bus = np.zeros(1), np.zeros(1)
+    edges = []
+    t = tc0
+    while t < tc0 + 40 * 2 * HALF:
+        eq[0, 0] = 0
+        t = block_sample(BLK_SPWM3, par, st, t, y, bus, eq)
+        edges += [(eq[k, 0], int(eq[k, 1]), int(eq[k, 2])) for k in range(1, int(eq[0, 0]) + 1)]
+    n = 0
+    for tx, g, v in edges:
+        k = math.floor((tx - tc0) / HALF + 1e-9)
+        ta, tb = tc0 + k * HALF, tc0 + (k + 1) * HALF
+        if tx <= ta + 1e-12 * max(1.0, ta):  # the gates set at a half's start, not a crossing
+            continue
+        ph, rising = g // 2, k % 2 == 0
+
+        def f(s):
+            c = -1 + 2 * (s - ta) / HALF if rising else 1 - 2 * (s - ta) / HALF
+            return m * math.cos(2 * math.pi * F_E * s + TH0 - ph * 2 * math.pi / 3) - c
+
+        lo, hi = ta, tb
+        assert (f(lo) > 0) != (f(hi) > 0)
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if (f(mid) > 0) == (f(lo) > 0):
+                lo = mid
+            else:
+                hi = mid
+        assert tx == pytest.approx(0.5 * (lo + hi), abs=4e-15 * max(1.0, tx)), (tx, g, v)
+        n += 1
+    assert n >= 40 * 2 * 3 * 2 * (0.5 if m > 1 else 1)  # (overmodulation: halves without a crossing)

@@ -36,6 +36,14 @@ BLK_SPWM3 (3)
     2,463 instead of 2,843 sub-steps per 0.02 s, the same events and currents to 3e-12 A.
     Closed-loop references (ref_bus_a >= 0) are sampled by another block at run time:
     the block then runs at every half-period start, as before.
+    Natural sampling of the open-loop references without the zero sequence (R1) takes
+    the three phases' references at a carrier extreme from one cos and one sin
+    (:func:`_ref3`), each extreme shared by the halves beside it (instants
+    ``t_c0 + k half``), and locates each edge by :func:`_newton_edge` (one cos/sin pair
+    per edge): R1 makes 3 libm calls per edge instead of 6 (its endpoints: 3 cos/sin
+    pairs per carrier period instead of 12 cos; its Newton: 2 iterations on one pair
+    instead of 2 pairs). Its edges agree with the former solver's to a few units in the last
+    place (``tests/test_kernel_blocks.py``: with bisection on the comparator, to 4e-15 max(1, t)).
 """
 
 import numpy as np
@@ -107,13 +115,89 @@ def _spwm_ref(par, bus, phase, t):
     return _ref_sine(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, phase, t)
 
 
+#: cos and sin of 2 pi / 3 (the phase shifts of phases b and c)
+_C3 = -0.5
+_S3 = 0.8660254037844386
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _ref3(m, w, th0, t):
+    """The three references m cos(w t + th0 - x 2 pi/3), x = 0, 1, 2, at t, from one
+    cos and one sin (cos(A - d) = cos A cos d + sin A sin d)."""
+    A = w * t + th0
+    c = np.cos(A)
+    s = np.sin(A)
+    return m * c, m * (_C3 * c + _S3 * s), m * (_C3 * c - _S3 * s)
+
+
+@njit(cache=True, _nrt=False)
+def _newton_edge(m, w, phi, ta, tb, rising, fa, fb):
+    """Root in [ta, tb] of f(t) = m cos(w t + phi) - carrier(t), a triangular carrier
+    rising from -1 at ta to 1 at tb (falling if not rising), given f(ta) = fa and f(tb)
+    = fb of opposite signs (fa != 0).
+
+    Safeguarded Newton from the secant estimate: converges in 2-4 evaluations (Illinois
+    needs ~10). cos and sin are evaluated once, at the first iterate; the later ones
+    (within 1e-3 rad of it) rotate them by e = w (t - t_1) with the Taylor series of
+    cos e and sin e (truncation below 1e-21), which libm does not beat in accuracy, at
+    a fraction of its cost (R1: 2 libm calls per edge instead of 4; both take 2 iterations).
+    """
+    half = tb - ta
+    sl = 2.0 / half if rising else -2.0 / half
+    c0 = -1.0 if rising else 1.0
+    lo, hi, flo, fhi = ta, tb, fa, fb
+    tol = 1e-15 * max(1.0, abs(tb))
+    tn = lo - flo * (hi - lo) / (fhi - flo)
+    t_base = tn
+    cb = np.cos(w * tn + phi)
+    sb = np.sin(w * tn + phi)
+    for _ in range(30):
+        e = w * (tn - t_base)
+        if e == 0.0:
+            c, s = cb, sb
+        elif abs(e) < 1e-3:
+            e2 = e * e
+            ce = 1.0 - e2 * (0.5 - e2 * (1.0 / 24.0))
+            se = e * (1.0 - e2 * (1.0 / 6.0 - e2 * (1.0 / 120.0)))
+            c = cb * ce - sb * se
+            s = sb * ce + cb * se
+        else:
+            arg = w * tn + phi
+            c = np.cos(arg)
+            s = np.sin(arg)
+            t_base, cb, sb = tn, c, s
+        fm = m * c - (c0 + sl * (tn - ta))
+        if fm == 0.0:
+            return tn
+        if (fm > 0.0) == (flo > 0.0):
+            lo, flo = tn, fm
+        else:
+            hi, fhi = tn, fm
+        d = -m * w * s - sl
+        step = fm / d if d != 0.0 else 0.0
+        t_new = tn - step
+        if d != 0.0 and abs(step) < tol:
+            # converged: tested before the bracket safeguard, which would reject a
+            # step that lands on the bracket end tn has just become and bisect away
+            # from the root (1,650 of R1's 12,000 edges took 17-22 evaluations)
+            return t_new
+        if d == 0.0 or not (lo < t_new < hi):
+            t_new = 0.5 * (lo + hi)
+            step = tn - t_new
+        tn = t_new
+        if abs(step) < tol or hi - lo < tol:
+            return tn
+    return tn
+
+
 @njit(cache=True, _nrt=False)
 def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
-    """Instant in [ta, tb] where the sine reference meets the carrier (Illinois).
+    """Instant in [ta, tb] where the sine reference meets the carrier.
 
     Returns -inf when they do not meet (the sign is the same at both ends); any
     finite value is a crossing time, which may be negative (half periods before
-    t = 0 when the carrier phase t_c0 is not a multiple of the period).
+    t = 0 when the carrier phase t_c0 is not a multiple of the period). Without the
+    zero sequence, :func:`_newton_edge`; with it, Illinois.
     """
     half = tb - ta
     sl = 2.0 / half if rising else -2.0 / half
@@ -124,36 +208,10 @@ def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
         return ta
     if (fa > 0.0) == (fb > 0.0):
         return -np.inf
+    if not zs:
+        return _newton_edge(m, w, th0 - phase * 2.0 * np.pi / 3.0, ta, tb, rising, fa, fb)
     lo, hi, flo, fhi = ta, tb, fa, fb
     tol = 1e-15 * max(1.0, abs(tb))
-    if not zs:
-        # safeguarded Newton on f(t) = m cos(w t + phi) - c0 - sl (t - ta), from the
-        # secant estimate: converges in 2-4 evaluations (Illinois needs ~10)
-        phi = th0 - phase * 2.0 * np.pi / 3.0
-        tn = lo - flo * (hi - lo) / (fhi - flo)
-        for _ in range(30):
-            arg = w * tn + phi
-            fm = m * np.cos(arg) - (c0 + sl * (tn - ta))
-            if fm == 0.0:
-                return tn
-            if (fm > 0.0) == (flo > 0.0):
-                lo, flo = tn, fm
-            else:
-                hi, fhi = tn, fm
-            d = -m * w * np.sin(arg) - sl
-            step = fm / d if d != 0.0 else 0.0
-            t_new = tn - step
-            if d != 0.0 and abs(step) < tol:
-                # converged: tested before the bracket safeguard, which would reject a
-                # step that lands on the bracket end tn has just become and bisect away
-                # from the root (1,650 of R1's 12,000 edges took 17-22 evaluations)
-                return t_new
-            if d == 0.0 or not (lo < t_new < hi):
-                t_new = 0.5 * (lo + hi)
-                step = tn - t_new
-            tn = t_new
-            if abs(step) < tol or hi - lo < tol:
-                return tn
     for _ in range(100):
         tm = lo - flo * (hi - lo) / (fhi - flo)
         if not (lo < tm < hi):
@@ -224,17 +282,44 @@ def block_sample(kind, par, st, t, y, bus, eq):
         known = ahead and st[4] > 0.0
         lev = int(st[4]) - 1 if known else 0  # bit ph: leg ph's upper switch on at the end of the half just pushed
         t_last = -np.inf  # the latest edge pushed
+        # natural sampling of the open-loop references without the zero sequence: the
+        # three phases' references at each carrier extreme from one cos and one sin
+        # (_ref3), the ends shared by adjacent halves (their instants tc0 + k half)
+        nat3 = mode == SPWM_NATURAL and par[13] < 0 and not par[16] > 0.0
+        w_e = 2.0 * np.pi * par[3]
+        ra0 = rb0 = rc0 = ra1 = rb1 = rc1 = 0.0
+        if nat3:
+            ra1, rb1, rc1 = _ref3(par[2], w_e, par[4], tc0 + k0 * half)
         for hk in range(nh):
             k = k0 + hk
             ta = tc0 + k * half
             tb = ta + half
             rising = (int(k) % 2) == 0  # half-period starting at a carrier minimum
+            if nat3:
+                tb = tc0 + (k + 1) * half  # (the next half's ta)
+                ra0, rb0, rc0 = ra1, rb1, rc1
+                ra1, rb1, rc1 = _ref3(par[2], w_e, par[4], tb)
             for ph in range(3):
                 g_hi = int(par[7 + 2 * ph])
                 g_lo = int(par[8 + 2 * ph])
                 const = False  # no crossing in this half period: the state is constant
                 upper = False
-                if mode == SPWM_NATURAL and par[13] < 0:
+                tx = -np.inf
+                if nat3:
+                    c0 = -1.0 if rising else 1.0
+                    r0 = ra0 if ph == 0 else (rb0 if ph == 1 else rc0)
+                    r1 = ra1 if ph == 0 else (rb1 if ph == 1 else rc1)
+                    fa = r0 - c0
+                    fb = r1 + c0
+                    if fa == 0.0:
+                        tx = ta
+                    elif (fa > 0.0) == (fb > 0.0):
+                        # no crossing: the state over the half period is that at its start
+                        upper = fa > 0.0
+                        const = True
+                    else:
+                        tx = _newton_edge(par[2], w_e, par[4] - ph * 2.0 * np.pi / 3.0, ta, tb, rising, fa, fb)
+                elif mode == SPWM_NATURAL and par[13] < 0:
                     tx = _natural_crossing(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, ph, ta, tb, rising)
                     if tx == -np.inf:
                         # no crossing: the state over the half period is that at its start

@@ -9,6 +9,7 @@ import signal
 import threading
 import time
 import warnings
+import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -383,10 +384,18 @@ def _mode_error(cache, t_span):
     a run of ``t_span`` [s] (see :func:`_mode_spread`); 0 for none."""
     if not cache.modes:
         return 0.0
+    # (the configurations only grow: the last answer holds while their count and the
+    # span are the same, as for the repeated runs of one circuit)
+    key = (len(cache.modes), t_span)
+    memo = getattr(cache, "_mode_error_memo", None)
+    if memo is not None and memo[0] == key:
+        return memo[1]
     d, lmin = np.array(cache.modes).T
     with np.errstate(divide="ignore"):
         reach = np.minimum(t_span, 1.0 / lmin)
-    return float(np.max(d * reach))
+    err = float(np.max(d * reach))
+    cache._mode_error_memo = (key, err)
+    return err
 
 
 def _value_extremes(net):
@@ -992,12 +1001,24 @@ def _component_reprs(net):
     return list(r)
 
 
+#: per compile function of a control block: does it take the bus and the probes?
+_TAKES_BUS = weakref.WeakKeyDictionary()
+
+
 def _compile_block(c, net, bus_names, probes):
     """Compile a control block; blocks that use the signal bus or measurements take them."""
-    import inspect
-
-    params = inspect.signature(c.compile).parameters
-    if "bus" in params:
+    f = getattr(c.compile, "__func__", c.compile)
+    try:
+        takes = _TAKES_BUS.get(f)
+    except TypeError:  # (not weakly referable)
+        takes = None
+    if takes is None:
+        takes = "bus" in inspect.signature(c.compile).parameters
+        try:
+            _TAKES_BUS[f] = takes
+        except TypeError:
+            pass
+    if takes:
         return c.compile(net, bus=bus_names, probes=probes)
     return c.compile(net)
 

@@ -178,6 +178,18 @@ def test_bad_settings_systems_and_scheduler(tmp_path, sc):
         run_loss_map(sc, g, tmp_path, scheduler=42, progress=False, settings=SHORT)
 
 
+@pytest.mark.parametrize("bad", [42, "bogus", "tcp://host", "foo://bar", "tls://h:1", "tcp://127.0.0.1:99999",
+                                 "inproc://x"])
+def test_a_bad_scheduler_is_refused_before_any_point_or_directory(tmp_path, sc, bad):
+    """As the switching tier (check_scheduler): a malformed address never reaches
+    distributed.Client (a traceback there), and nothing is planned or written."""
+    g = {"speed_rpm": [3000], "torque": [40], "p_fc": [12000]}
+    cache = tmp_path / "cache"
+    with pytest.raises(ParameterError, match="scheduler"):
+        run_loss_map(sc, g, cache, scheduler=bad, progress=False, settings=SHORT)
+    assert not cache.exists()
+
+
 def test_plan_flags_points_the_drives_cannot_reach(sc):
     assert plan_point(sc, "dual_inverter", 6100, 125, 12000)["status"] in ("voltage_limit", "split_limit")
     assert plan_point(sc, "dual_inverter", 4300, -90, 12000)["status"] == "split_limit"  # FC cannot absorb

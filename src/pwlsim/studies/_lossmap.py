@@ -834,6 +834,37 @@ def _scenario_doc_and_hash(sc):
     return doc, _hash(sim_part)
 
 
+def check_scheduler(scheduler, where):
+    """Raise ParameterError (naming `where`) unless `scheduler` is None, "synchronous", an
+    address ``tcp://host:port`` (port 1-65535) or a ``distributed.Client``.
+
+    An address of another scheme, or TLS with its security, goes through a Client the
+    caller makes; a malformed one would otherwise reach ``Client()`` (a traceback, and a
+    second call in the process could hang).
+    """
+    if scheduler is None or scheduler == "synchronous":
+        return
+    if isinstance(scheduler, str):
+        from distributed.comm.addressing import parse_address, parse_host_port
+
+        try:
+            proto, loc = parse_address(scheduler, strict=True)
+            if proto != "tcp":
+                raise ValueError(f"scheme {proto!r}: give a distributed.Client for it")
+            host, port = parse_host_port(loc)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError(f"port {port} outside 1-65535" if host else "no host")
+        except (ValueError, TypeError) as exc:
+            raise ParameterError(f"{where}: scheduler {scheduler!r} is not an address such as "
+                                 f"'tcp://host:8786' ({exc})") from None
+        return
+    from distributed import Client
+
+    if not isinstance(scheduler, Client):
+        raise ParameterError(f"{where}: scheduler must be None, 'synchronous', an address such as "
+                             f"'tcp://host:8786' or a distributed.Client, got {scheduler!r}")
+
+
 def _open_client(scheduler):
     """(client, close) for `scheduler`: None → LocalCluster(2 workers × 1 thread, processes)."""
     from distributed import Client, LocalCluster
@@ -904,6 +935,7 @@ def run_loss_map(scenario: Scenario | None, grid=None, cache_dir="loss_map_cache
         raise ParameterError(f"run_loss_map: systems must be distinct names from {list(SYSTEMS)}, got {systems!r}")
     if cache_dir is None:
         raise ParameterError("run_loss_map: cache_dir is required")
+    check_scheduler(scheduler, "run_loss_map")
     cdir = Path(cache_dir)
     cdir.mkdir(parents=True, exist_ok=True)
     _remove_stale_tmp(cdir)

@@ -150,28 +150,9 @@ def check_options(sc, t_end=None, dt=25e-6, scheduler=None, specialise=None, sys
             raise ParameterError(f"{where}: t_end = {t_end:g} s is shorter than one averaging bin ({t_bin:g} s)")
     if specialise is not None and not isinstance(specialise, (bool, np.bool_)):
         raise ParameterError(f"{where}: specialise must be True, False or None, got {specialise!r}")
-    if scheduler is not None and scheduler != "synchronous":
-        if isinstance(scheduler, str):
-            # an address this call can reach by name: tcp://host:port (another scheme, or TLS
-            # with its security, goes through a distributed.Client made by the caller)
-            from distributed.comm.addressing import parse_address, parse_host_port
+    from ._lossmap import check_scheduler
 
-            try:
-                proto, loc = parse_address(scheduler, strict=True)
-                if proto != "tcp":
-                    raise ValueError(f"scheme {proto!r}: give a distributed.Client for it")
-                host, port = parse_host_port(loc)
-                if not host or not 0 < int(port) < 65536:
-                    raise ValueError(f"port {port} outside 1-65535" if host else "no host")
-            except (ValueError, TypeError) as exc:
-                raise ParameterError(f"{where}: scheduler {scheduler!r} is not an address such as "
-                                     f"'tcp://host:8786' ({exc})") from None
-        else:
-            from distributed import Client
-
-            if not isinstance(scheduler, Client):
-                raise ParameterError(f"{where}: scheduler must be None, 'synchronous', an address such as "
-                                     f"'tcp://host:8786' or a distributed.Client, got {scheduler!r}")
+    check_scheduler(scheduler, where)
     return t_end, dt, systems
 
 

@@ -180,14 +180,16 @@ def test_the_edge_queue_stays_in_time_order_and_in_push_order_at_one_time():
         np.testing.assert_array_equal([t for t, _, _ in got], [t for t, _, _ in want])
 
 
-@pytest.mark.parametrize(("tc0", "m"), [(0.0, 0.8), (2.0, 1.1), (37.5, 0.3)])
-def test_spwm3_natural_edges_are_the_comparator_roots(tc0, m):
+@pytest.mark.parametrize(("tc0", "m", "f_e"), [(0.0, 0.8, F_E), (2.0, 1.1, F_E), (37.5, 0.3, F_E), (0.5, 0.9, 1500.0)])
+def test_spwm3_natural_edges_are_the_comparator_roots(tc0, m, f_e):
     """Each natural-sampling edge is the instant where the reference meets the carrier,
     to a few units in the last place of t: against bisection on the comparator written
     here (each phase's cosine evaluated directly), from t = 0 and far from it (the
-    block's Newton rotates one cos/sin pair by a Taylor series, and its endpoints are
-    the three phases from one pair)."""
-    par = np.array([F_C, tc0, m, F_E, TH0, SPWM_NATURAL, 0.0, 0, 1, 2, 3, 4, 5, -1.0, -1.0, -1.0, 0.0])
+    block's Newton rotates the half period's start angle by a Taylor series, and its
+    endpoints are the three phases from one cos/sin pair); at 1500 Hz the reference
+    turns by 0.47 rad in a half period, beyond the series' 0.1 rad, so libm is called
+    there too."""
+    par = np.array([F_C, tc0, m, f_e, TH0, SPWM_NATURAL, 0.0, 0, 1, 2, 3, 4, 5, -1.0, -1.0, -1.0, 0.0])
     st = np.zeros(5)
     eq = np.zeros((257, 3))
     y, bus = np.zeros(1), np.zeros(1)
@@ -207,7 +209,7 @@ def test_spwm3_natural_edges_are_the_comparator_roots(tc0, m):
 
         def f(s):
             c = -1 + 2 * (s - ta) / HALF if rising else 1 - 2 * (s - ta) / HALF
-            return m * math.cos(2 * math.pi * F_E * s + TH0 - ph * 2 * math.pi / 3) - c
+            return m * math.cos(2 * math.pi * f_e * s + TH0 - ph * 2 * math.pi / 3) - c
 
         lo, hi = ta, tb
         assert (f(lo) > 0) != (f(hi) > 0)

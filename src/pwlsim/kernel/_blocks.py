@@ -37,12 +37,11 @@ BLK_SPWM3 (3)
     Closed-loop references (ref_bus_a >= 0) are sampled by another block at run time:
     the block then runs at every half-period start, as before.
     Natural sampling of the open-loop references without the zero sequence (R1) takes
-    the three phases' references at a carrier extreme from one cos and one sin
-    (:func:`_ref3`), each extreme shared by the halves beside it (instants
-    ``t_c0 + k half``), and locates each edge by :func:`_newton_edge` (one cos/sin pair
-    per edge): R1 makes 3 libm calls per edge instead of 6 (its endpoints: 3 cos/sin
-    pairs per carrier period instead of 12 cos; its Newton: 2 iterations on one pair
-    instead of 2 pairs). Its edges agree with the former solver's to a few units in the last
+    the three phases' reference angles' cos and sin at a carrier extreme from one cos
+    and one sin (:func:`_cs3`), each extreme shared by the halves beside it (instants
+    ``t_c0 + k half``), and locates each edge by :func:`_newton_edge` from the start's
+    pair: R1 makes 1 libm call per edge instead of 6 (3 cos/sin pairs per carrier
+    period instead of 12 cos and 4 calls per edge in the Newton iteration). Its edges agree with the former solver's to a few units in the last
     place (``tests/test_kernel_blocks.py``: with bisection on the comparator, to 4e-15 max(1, t)).
 """
 
@@ -121,26 +120,33 @@ _S3 = 0.8660254037844386
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _ref3(m, w, th0, t):
-    """The three references m cos(w t + th0 - x 2 pi/3), x = 0, 1, 2, at t, from one
-    cos and one sin (cos(A - d) = cos A cos d + sin A sin d)."""
+def _cs3(w, th0, t):
+    """cos and sin of w t + th0 - x 2 pi/3, x = 0, 1, 2 (the three phases' reference
+    angles) at t, from one cos and one sin: cos(A - d) = cos A cos d + sin A sin d,
+    sin(A - d) = sin A cos d - cos A sin d."""
     A = w * t + th0
     c = np.cos(A)
     s = np.sin(A)
-    return m * c, m * (_C3 * c + _S3 * s), m * (_C3 * c - _S3 * s)
+    return (c, s, _C3 * c + _S3 * s, _C3 * s - _S3 * c, _C3 * c - _S3 * s, _C3 * s + _S3 * c)
+
+
+#: |e| [rad] up to which _newton_edge rotates its base angle by the Taylor series of
+#: cos e and sin e (to e^10 and e^11: truncation below 3e-21)
+_E_MAX = 0.1
 
 
 @njit(cache=True, _nrt=False)
-def _newton_edge(m, w, phi, ta, tb, rising, fa, fb):
+def _newton_edge(m, w, phi, ta, tb, rising, fa, fb, ca, sa):
     """Root in [ta, tb] of f(t) = m cos(w t + phi) - carrier(t), a triangular carrier
     rising from -1 at ta to 1 at tb (falling if not rising), given f(ta) = fa and f(tb)
-    = fb of opposite signs (fa != 0).
+    = fb of opposite signs (fa != 0) and ca, sa = cos, sin of w ta + phi.
 
     Safeguarded Newton from the secant estimate: converges in 2-4 evaluations (Illinois
-    needs ~10). cos and sin are evaluated once, at the first iterate; the later ones
-    (within 1e-3 rad of it) rotate them by e = w (t - t_1) with the Taylor series of
-    cos e and sin e (truncation below 1e-21), which libm does not beat in accuracy, at
-    a fraction of its cost (R1: 2 libm calls per edge instead of 4; both take 2 iterations).
+    needs ~10). An iterate within _E_MAX rad of the base angle (ta's, or the last one
+    libm evaluated) takes cos and sin from it by the Taylor series of cos e and sin e,
+    e = w (t - t_base), which libm does not beat in accuracy; farther ones call libm and
+    become the base. R1 (w ta up to 0.052 rad across a half period) makes no libm call
+    here; the former solver made 4 per edge (2 iterations).
     """
     half = tb - ta
     sl = 2.0 / half if rising else -2.0 / half
@@ -148,17 +154,15 @@ def _newton_edge(m, w, phi, ta, tb, rising, fa, fb):
     lo, hi, flo, fhi = ta, tb, fa, fb
     tol = 1e-15 * max(1.0, abs(tb))
     tn = lo - flo * (hi - lo) / (fhi - flo)
-    t_base = tn
-    cb = np.cos(w * tn + phi)
-    sb = np.sin(w * tn + phi)
+    t_base, cb, sb = ta, ca, sa
     for _ in range(30):
         e = w * (tn - t_base)
-        if e == 0.0:
-            c, s = cb, sb
-        elif abs(e) < 1e-3:
+        if abs(e) < _E_MAX:
             e2 = e * e
-            ce = 1.0 - e2 * (0.5 - e2 * (1.0 / 24.0))
-            se = e * (1.0 - e2 * (1.0 / 6.0 - e2 * (1.0 / 120.0)))
+            ce = 1.0 - e2 * (0.5 - e2 * (1.0 / 24.0 - e2 * (1.0 / 720.0 - e2 * (1.0 / 40320.0
+                                                                                 - e2 * (1.0 / 3628800.0)))))
+            se = e * (1.0 - e2 * (1.0 / 6.0 - e2 * (1.0 / 120.0 - e2 * (1.0 / 5040.0 - e2 * (
+                1.0 / 362880.0 - e2 * (1.0 / 39916800.0))))))
             c = cb * ce - sb * se
             s = sb * ce + cb * se
         else:
@@ -209,7 +213,8 @@ def _natural_crossing(m, w, th0, zs, phase, ta, tb, rising):
     if (fa > 0.0) == (fb > 0.0):
         return -np.inf
     if not zs:
-        return _newton_edge(m, w, th0 - phase * 2.0 * np.pi / 3.0, ta, tb, rising, fa, fb)
+        phi = th0 - phase * 2.0 * np.pi / 3.0
+        return _newton_edge(m, w, phi, ta, tb, rising, fa, fb, np.cos(w * ta + phi), np.sin(w * ta + phi))
     lo, hi, flo, fhi = ta, tb, fa, fb
     tol = 1e-15 * max(1.0, abs(tb))
     for _ in range(100):
@@ -284,12 +289,12 @@ def block_sample(kind, par, st, t, y, bus, eq):
         t_last = -np.inf  # the latest edge pushed
         # natural sampling of the open-loop references without the zero sequence: the
         # three phases' references at each carrier extreme from one cos and one sin
-        # (_ref3), the ends shared by adjacent halves (their instants tc0 + k half)
+        # (_cs3), the ends shared by adjacent halves (their instants tc0 + k half)
         nat3 = mode == SPWM_NATURAL and par[13] < 0 and not par[16] > 0.0
         w_e = 2.0 * np.pi * par[3]
-        ra0 = rb0 = rc0 = ra1 = rb1 = rc1 = 0.0
+        ca0 = sa0 = cb0 = sb0 = cc0 = sc0 = ca1 = sa1 = cb1 = sb1 = cc1 = sc1 = 0.0
         if nat3:
-            ra1, rb1, rc1 = _ref3(par[2], w_e, par[4], tc0 + k0 * half)
+            ca1, sa1, cb1, sb1, cc1, sc1 = _cs3(w_e, par[4], tc0 + k0 * half)
         for hk in range(nh):
             k = k0 + hk
             ta = tc0 + k * half
@@ -297,8 +302,8 @@ def block_sample(kind, par, st, t, y, bus, eq):
             rising = (int(k) % 2) == 0  # half-period starting at a carrier minimum
             if nat3:
                 tb = tc0 + (k + 1) * half  # (the next half's ta)
-                ra0, rb0, rc0 = ra1, rb1, rc1
-                ra1, rb1, rc1 = _ref3(par[2], w_e, par[4], tb)
+                ca0, sa0, cb0, sb0, cc0, sc0 = ca1, sa1, cb1, sb1, cc1, sc1
+                ca1, sa1, cb1, sb1, cc1, sc1 = _cs3(w_e, par[4], tb)
             for ph in range(3):
                 g_hi = int(par[7 + 2 * ph])
                 g_lo = int(par[8 + 2 * ph])
@@ -307,10 +312,10 @@ def block_sample(kind, par, st, t, y, bus, eq):
                 tx = -np.inf
                 if nat3:
                     c0 = -1.0 if rising else 1.0
-                    r0 = ra0 if ph == 0 else (rb0 if ph == 1 else rc0)
-                    r1 = ra1 if ph == 0 else (rb1 if ph == 1 else rc1)
-                    fa = r0 - c0
-                    fb = r1 + c0
+                    cos0 = ca0 if ph == 0 else (cb0 if ph == 1 else cc0)
+                    sin0 = sa0 if ph == 0 else (sb0 if ph == 1 else sc0)
+                    fa = par[2] * cos0 - c0
+                    fb = par[2] * (ca1 if ph == 0 else (cb1 if ph == 1 else cc1)) + c0
                     if fa == 0.0:
                         tx = ta
                     elif (fa > 0.0) == (fb > 0.0):
@@ -318,7 +323,8 @@ def block_sample(kind, par, st, t, y, bus, eq):
                         upper = fa > 0.0
                         const = True
                     else:
-                        tx = _newton_edge(par[2], w_e, par[4] - ph * 2.0 * np.pi / 3.0, ta, tb, rising, fa, fb)
+                        tx = _newton_edge(par[2], w_e, par[4] - ph * 2.0 * np.pi / 3.0, ta, tb, rising, fa, fb,
+                                          cos0, sin0)
                 elif mode == SPWM_NATURAL and par[13] < 0:
                     tx = _natural_crossing(par[2], 2.0 * np.pi * par[3], par[4], par[16] > 0.0, ph, ta, tb, rising)
                     if tx == -np.inf:

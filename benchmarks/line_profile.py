@@ -217,7 +217,7 @@ PARTS = (
     ("# the eigen-coefficients, only where", "propagate: general sub-step, exponentials"),
     ("for half in range(2):", "propagate: general sub-step, two half-steps"),
     ("# crossing detection: the devices", "crossing detection"),
-    ("# Illinois root finding of f(s)", "crossing: root finding"),
+    ("# root finding of f(s) on [lo, hi]", "crossing: root finding"),
     ("# cutsets of current sources only", "crossing: current-source cutsets"),
     ("# Simpson integrals over", "integrals"),
     ("if not np.isfinite(x1[j]):", "advance the state and time"),

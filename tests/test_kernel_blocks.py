@@ -222,3 +222,24 @@ def test_spwm3_natural_edges_are_the_comparator_roots(tc0, m, f_e):
         assert tx == pytest.approx(0.5 * (lo + hi), abs=4e-15 * max(1.0, tx)), (tx, g, v)
         n += 1
     assert n >= 40 * 2 * 3 * 2 * (0.5 if m > 1 else 1)  # (overmodulation: halves without a crossing)
+    # and the gates the edges set are the comparator's at every instant (upper on while
+    # the reference exceeds the carrier, the lower one its complement), halves without a
+    # crossing included; instants within 1 ns of an edge are left out
+    ts = np.sort(np.random.default_rng(11).uniform(tc0, tc0 + 40 * 2 * HALF, 20000))
+    et = np.array(sorted({e[0] for e in edges}))
+    idx = np.searchsorted(et, ts)
+    near = np.minimum(np.abs(ts - et[np.clip(idx - 1, 0, len(et) - 1)]), np.abs(et[np.clip(idx, 0, len(et) - 1)] - ts))
+    ts = ts[near > 1e-9]
+    order = sorted(range(len(edges)), key=lambda i: (edges[i][0], i))  # (time order, ties as pushed)
+    gate = np.full(6, -1)
+    j = 0
+    for t in ts:
+        while j < len(order) and edges[order[j]][0] <= t:
+            gate[edges[order[j]][1]] = edges[order[j]][2]
+            j += 1
+        k = math.floor((t - tc0) / HALF)
+        frac = (t - tc0) / HALF - k
+        carrier = -1 + 2 * frac if k % 2 == 0 else 1 - 2 * frac
+        for ph in range(3):
+            up = m * math.cos(2 * math.pi * f_e * t + TH0 - ph * 2 * math.pi / 3) > carrier
+            assert (gate[2 * ph], gate[2 * ph + 1]) == ((1, 0) if up else (0, 1)), (t, ph, gate)

@@ -190,6 +190,18 @@ def test_a_bad_scheduler_is_refused_before_any_point_or_directory(tmp_path, sc, 
     assert not cache.exists()
 
 
+def test_check_scheduler_takes_an_address_as_distributed_reads_it():
+    """tcp://host:port and host:port (distributed's default scheme: tcp) pass, before any
+    connection is tried; no port, a port out of range or another scheme do not."""
+    from pwlsim.studies._lossmap import check_scheduler
+
+    for ok in (None, "synchronous", "tcp://127.0.0.1:8786", "localhost:8786", "[::1]:8786"):
+        check_scheduler(ok, "here")
+    for bad in ("localhost", "host:", "tcp://h:0", "h:65536", "ws://h:1"):
+        with pytest.raises(ParameterError, match="here: scheduler"):
+            check_scheduler(bad, "here")
+
+
 def test_plan_flags_points_the_drives_cannot_reach(sc):
     assert plan_point(sc, "dual_inverter", 6100, 125, 12000)["status"] in ("voltage_limit", "split_limit")
     assert plan_point(sc, "dual_inverter", 4300, -90, 12000)["status"] == "split_limit"  # FC cannot absorb

@@ -836,7 +836,8 @@ def _scenario_doc_and_hash(sc):
 
 def check_scheduler(scheduler, where):
     """Raise ParameterError (naming `where`) unless `scheduler` is None, "synchronous", an
-    address ``tcp://host:port`` (port 1-65535) or a ``distributed.Client``.
+    address ``tcp://host:port`` or ``host:port`` (as distributed reads it: tcp; port
+    1-65535) or a ``distributed.Client``.
 
     An address of another scheme, or TLS with its security, goes through a Client the
     caller makes; a malformed one would otherwise reach ``Client()`` (a traceback, and a
@@ -848,7 +849,7 @@ def check_scheduler(scheduler, where):
         from distributed.comm.addressing import parse_address, parse_host_port
 
         try:
-            proto, loc = parse_address(scheduler, strict=True)
+            proto, loc = parse_address(scheduler, strict=False)  # (no scheme: tcp)
             if proto != "tcp":
                 raise ValueError(f"scheme {proto!r}: give a distributed.Client for it")
             host, port = parse_host_port(loc)
@@ -903,7 +904,7 @@ def run_loss_map(scenario: Scenario | None, grid=None, cache_dir="loss_map_cache
         One JSON file per point (created); an interrupted sweep resumes from it.
     scheduler : None, str or distributed.Client
         None: a ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)``
-        for this call; ``"tcp://host:port"``: an existing dask scheduler (its workers
+        for this call; ``"tcp://host:port"`` (or ``"host:port"``): an existing dask scheduler (its workers
         need pwlsim installed; the client writes the cache); a ``Client``; or
         ``"synchronous"``: in this process, one point after the other (debugging).
     progress : bool

@@ -175,7 +175,7 @@ def run_table4_switching(out_dir, scenario: Scenario | None = None, *, t_end=Non
     scheduler : None, str or distributed.Client
         None: a ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)`` for
         this call; ``"synchronous"``: in this process, one run after the other; an
-        address ``"tcp://host:port"`` or a ``Client``: an existing dask cluster (its
+        address ``"tcp://host:port"`` (or ``"host:port"``) or a ``Client``: an existing dask cluster (its
         workers need pwlsim installed).
     specialise : bool, optional
         As :func:`~pwlsim.studies.run_cycle_switching` (default: specialised from

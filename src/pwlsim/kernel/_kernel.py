@@ -56,10 +56,7 @@ gates changed, no conducting device lost its gate, no ideal switch changed, the
 configuration has no cutset of current sources only, and no transistor whose gate
 came on is forward-biased (:func:`_gates_only_quiet`; with dead time, the edges
 beside a conducting antiparallel diode: R1 with 1 us dead time needs 1222 instead
-of 1700 iterations. R1-R4 have no dead time; there it never fires), and an instant
-whose only changes were gate edges keeps the input phasors the iteration before it
-computed at that instant (no block sample, no source's amplitude or frequency changed:
-the same values; R1: one computation per edge instant instead of two). The phase of sinusoidal
+of 1700 iterations. R1-R4 have no dead time; there it never fires). The phase of sinusoidal
 inputs is ``theta_g(t) = theta_g(t_call) + omega_g (t - t_call)``, not a running
 sum. Nothing is allocated per call but the one-element edge counter: the caller
 passes the scratch arrays (:func:`scratch_sizes`).
@@ -864,10 +861,6 @@ def run_kernel(
     # Y1 holds the packed integrand rows at the present instant for configuration
     # ybuf_ci (-1: invalid); the next sub-step's start values are the last one's end values
     ybuf_ci = ist[I_YBUF_CI]
-    # U and u0 hold the input phasors at t, computed by the last iteration, which
-    # stopped at the same instant after applying gate edges alone (no block sample, no
-    # source changed): the next iteration would compute the same values
-    u_now = False
 
     while True:
         # (stored at every iteration start: a return inside the iteration resumes here)
@@ -887,7 +880,7 @@ def run_kernel(
             nrot = 0
         # input phasors (written out: a helper call with array arguments costs numba
         # atomic reference counting that its optimiser does not remove here)
-        for k in range(0 if u_now else m):
+        for k in range(m):
             kind = in_kind[k]
             if kind == 0:
                 U[k] = 1.0
@@ -898,7 +891,6 @@ def run_kernel(
             else:
                 U[k] = bus[np.uint64(in_signal[k])]
             u0[k] = U[k].real
-        u_now = False
 
         # ------------------------------------------------ pending consistency iteration
         if ist[I_PENDING] == 1:
@@ -1325,10 +1317,6 @@ def run_kernel(
                     if bus[b] != bus_b[b]:
                         changed_any = True
                         other_changed = True
-            # the next iteration is at this instant: its input phasors are the ones in U
-            # unless a block sample (the bus) or a source's amplitude or frequency changed
-            # (fast path; the general one computes them again)
-            u_now = fast == 1 and not blk_due and not other_changed
             if fast == 1 and not changed_any:
                 # no gate and no bus signal changed (e.g. an edge re-asserting a gate):
                 # the configuration stays consistent, no iteration needed

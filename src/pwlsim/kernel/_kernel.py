@@ -1282,12 +1282,10 @@ def run_kernel(
             # apply due edges in time order: the queue's front (push_edge keeps it in
             # time order, and edges due at the same instant in the order they were pushed)
             mask = ist[I_MASK]
-            last = int(eq[0, 0])
-            n_due = 0  # the due edges are the queue's first n_due
-            while n_due < last and eq[np.uint64(1 + n_due), 0] <= t + eps_t:
-                eu = np.uint64(1 + n_due)
-                g = int(eq[eu, 1])
-                v = int(eq[eu, 2])
+            while eq[0, 0] > 0.0 and eq[1, 0] <= t + eps_t:
+                best = 1
+                g = int(eq[best, 1])
+                v = int(eq[best, 2])
                 if gate[g] != v:
                     changed_any = True
                     if g < 63:
@@ -1295,15 +1293,13 @@ def run_kernel(
                     else:
                         other_changed = True  # (no bit for it: the full iteration)
                 gate[g] = v
-                n_due += 1
-            if n_due > 0:
-                # remove them together (a leg's complementary pair is two), keeping the
-                # queue's order
-                for e2 in range(1, last - n_due + 1):
-                    eq[e2, 0] = eq[e2 + n_due, 0]
-                    eq[e2, 1] = eq[e2 + n_due, 1]
-                    eq[e2, 2] = eq[e2 + n_due, 2]
-                eq[0, 0] = last - n_due
+                # remove it, keeping the queue's order
+                last = int(eq[0, 0])
+                for e2 in range(best, last):
+                    eq[e2, 0] = eq[e2 + 1, 0]
+                    eq[e2, 1] = eq[e2 + 1, 1]
+                    eq[e2, 2] = eq[e2 + 1, 2]
+                eq[0, 0] = last - 1
             for d in range(nd):
                 if dev_kind[d] == DEV_SW:
                     if gate[dev_gate[d]] == 1:
